@@ -29,6 +29,14 @@ def _bench(args) -> int:
         from fullfe.bench_fe import bench_fe
 
         return bench_fe(jobs=args.jobs, profiles=args.profiles, steps=args.steps)
+    if args.what == "rom":
+        from pathlib import Path
+
+        from fullfe.model import build_model
+        from rom.bench import bench_rom
+
+        bench_rom(build_model(_config(args)), Path(args.out), batch=args.batch)
+        return 0
     raise SystemExit(f"unknown benchmark '{args.what}'")
 
 
@@ -62,7 +70,7 @@ def _reproduce(args) -> int:
     from .reproduce import reproduce
 
     return reproduce(args.out, _config(args), profiles=args.profiles, jobs=args.jobs,
-                     figures=not args.no_figures)
+                     figures=not args.no_figures, rom=not args.no_rom, cv=not args.no_cv)
 
 
 def _report(args) -> int:
@@ -74,11 +82,14 @@ def _report(args) -> int:
 
 def _rom_train(args) -> int:
     from fullfe.model import build_model
-    from rom.cli_ops import train
-    from rom.snapshots import TRAINING_PROFILES
+    from rom.cli_ops import rom_settings, train
 
-    profiles = args.train.split(",") if args.train else list(TRAINING_PROFILES)
-    train(build_model(_config(args)), args.from_, profiles, modes=args.modes, tol=args.tol)
+    cfg = _config(args)
+    rs = rom_settings(cfg)
+    profiles = args.train.split(",") if args.train else list(rs["training"])
+    modes = int(rs["modes"]) if args.modes is None and args.tol is None else args.modes
+    train(build_model(cfg), args.from_, profiles, modes=modes, tol=args.tol,
+          ecsw_rtol=float(rs["ecsw_rtol"]), normalize=bool(rs["normalize"]))
     return 0
 
 
@@ -123,6 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
     r.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.add_argument("--no-rom", action="store_true", help="skip the reduced model")
+    r.add_argument("--no-cv", action="store_true", help="skip the ROM's cross-validation")
     r.set_defaults(func=_reproduce)
     rp = sub.add_parser("report", help="analyse OUT/fe and write OUT/report/ (md + html)")
     rp.add_argument("--out", default="out", help="output folder (default: out)")
@@ -133,9 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
     rsub = rom.add_subparsers(dest="rom_command", metavar="ROM_COMMAND", required=True)
     tr = rsub.add_parser("train", help="POD + ECSW from the FE results under --from")
     tr.add_argument("--from", dest="from_", default="out", help="FE output folder (default: out)")
-    tr.add_argument("--train", default=None, help="training profiles (default: documented six)")
+    tr.add_argument("--train", default=None,
+                    help="training profiles (default: the config's [rom] training, six)")
     group = tr.add_mutually_exclusive_group()
-    group.add_argument("--modes", type=int, default=None, help="number of POD modes (default 30)")
+    group.add_argument("--modes", type=int, default=None,
+                       help="number of POD modes (default: the config's [rom] modes, 30)")
     group.add_argument("--tol", type=float, default=None, help="POD relative tolerance")
     tr.add_argument("--config", default=None, help="the configuration of the FE results")
     tr.set_defaults(func=_rom_train)
@@ -150,9 +165,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--verify", action="store_true", help="also run the FE and print the errors")
     q.set_defaults(func=_query)
     b = sub.add_parser("bench", help="benchmarks (print tables of measured times)")
-    b.add_argument("what", choices=["engine", "fe"],
+    b.add_argument("what", choices=["engine", "fe", "rom"],
                    help="engine: assembly, solve and Newton timings on ~2,000 elements; "
-                        "fe: the default-mesh sweep of the fifteen profiles")
+                        "fe: the default-mesh sweep of the fifteen profiles; rom: the reduced "
+                        "model under --out against the FE")
+    b.add_argument("--out", default="out", help="rom: the output folder with OUT/rom/rom.npz")
+    b.add_argument("--batch", type=int, default=1000, help="rom: random profiles in the batch")
+    b.add_argument("--config", default=None, help="rom: the configuration of the ROM")
     b.add_argument("--elements", type=int, default=2000, help="approximate number of elements")
     b.add_argument("--repeats", type=int, default=20, help="timing repeats")
     b.add_argument("--jobs", type=int, default=None, help="fe: processes (default: cores)")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import re
 from importlib import resources
 from pathlib import Path
@@ -20,6 +19,7 @@ from fullfe.config import config_hash
 from fullfe.io import atomic_path
 
 from .correlations import CorrelationRow
+from .rom_compare import SETS, SPEARMAN_TOL, ErrorRow, RomReport, agreement, quantity_summary
 
 
 def parameter_rows(cfg: dict) -> list[tuple[str, str, bool, str]]:
@@ -66,14 +66,180 @@ def _correlation_summary(rows: list[CorrelationRow]) -> list[str]:
     return out
 
 
+SINGULAR_AT = (1, 5, 10, 20, 30, 40, 60)
+MAX_LISTED = 30  # Spearman disagreements listed in the report (all are in rom_spearman.csv)
+
+
+def _cell(text: str) -> str:
+    """A table cell: a literal '|' escaped (``to_html`` and GFM both read ``\\|``)."""
+    return str(text).replace("|", "\\|")
+
+
+def _rom_model_rows(rep: RomReport) -> list[str]:
+    """Training set, held-out profiles, modes, sampled elements, ECSW, singular values."""
+    m = rep.meta
+    train = list(m.get("training_profiles", []))
+    held = [r.profile for r in rep.errors
+            if r.set == "rom" and r.quantity == "force" and r.held_out]
+    modes = m.get("n_modes", m.get("modes", "—"))
+    sampled = m.get("n_sampled", "—")
+    if isinstance(sampled, int) and rep.n_elements:
+        sampled = f"{sampled} of {rep.n_elements} ({sampled / rep.n_elements:.0%})"
+    residual = m.get("ecsw_residual")
+    sv = [float(v) for v in m.get("singular_values", [])]
+    decay = "—" if not sv or sv[0] <= 0 else f"σ_1 = {sv[0]:.3g}; σ_k/σ_1 for k = " + ", ".join(
+        f"{k}: {sv[k - 1] / sv[0]:.1e}" for k in SINGULAR_AT[1:] if k <= len(sv))
+    hash_ = m.get("config_hash", "—")
+    same = "same as the FE results'" if hash_ == rep.fe_hash else \
+        f"**differs from the FE results' ({rep.fe_hash})**"
+    env = m.get("envelope") or {}
+    rows = [("training profiles", f"{', '.join(train) or '—'} ({len(train)})"),
+            ("held-out profiles", ", ".join(held) or "none"),
+            ("POD modes", modes), ("sampled elements (ECSW, positive weight)", sampled),
+            ("ECSW training residual", "—" if residual is None else
+             f"{residual:.2e} (tolerance {_number(m.get('ecsw_rtol'), '.0e')})"),
+            ("singular-value decay", decay),
+            ("configuration", f"{hash_} ({same})" if hash_ != "—" else "—"),
+            ("training envelope", ", ".join(f"{k} ≤ {v:.3g}" for k, v in env.items()) or "—")]
+    return ["| reduced model | value |", "|---|---|",
+            *(f"| {k} | {_cell(v)} |" for k, v in rows), ""]
+
+
+def _error_cell(r: ErrorRow) -> str:
+    text = f"{r.error:.2%}" + (f"\u00a0({r.worst_roi})" if r.worst_roi else "")  # no wrap
+    return text if r.ok else f"**{text}**"
+
+
+def _profile_error_rows(rows: list[ErrorRow], set_name: str, training: bool) -> list[str]:
+    """One row per profile: the worst error of each quantity (RoI), within the targets?"""
+    mine = [r for r in rows if r.set == set_name]
+    qs = list(dict.fromkeys(r.quantity for r in mine))
+    head = "| profile | " + ("in training | " if training else "") + " | ".join(
+        qs) + " | within targets |"
+    out = [head, "|---|" + ("---|" if training else "") + "---|" * len(qs) + "---|"]
+    for name in dict.fromkeys(r.profile for r in mine):
+        prof = {r.quantity: r for r in mine if r.profile == name}
+        held = prof[qs[0]].held_out
+        role = "—" if held is None else ("**held out**" if held else "yes")
+        bad = [f"{q}{' at ' + r.worst_roi if r.worst_roi else ''} {r.error:.2%} > "
+               f"{r.target:.0%}" for q, r in prof.items() if not r.ok]
+        out.append(f"| {name} | " + (f"{role} | " if training else "")
+                   + " | ".join(_error_cell(prof[q]) for q in qs)
+                   + f" | {'yes' if not bad else 'no: ' + ', '.join(bad)} |")
+    return [*out, ""]
+
+
+def _quantity_rows(rows: list[ErrorRow], set_name: str) -> list[str]:
+    """Per quantity: target, the largest error over the profiles (where), how many within."""
+    out = ["| quantity | target | largest error (profile, RoI) | profiles within target |",
+           "|---|---|---|---|"]
+    for q, s in quantity_summary(rows, set_name).items():
+        where = s["profile"] + (f", {s['roi']}" if s["roi"] else "")
+        out.append(f"| {q} | {s['target']:.0%} | {s['max']:.2%} ({where}) | "
+                   f"{s['within']} of {s['n']} |")
+    return [*out, ""]
+
+
+def _spearman_rows(rep: RomReport) -> list[str]:
+    sets = [s for s in SETS if any(r.set == s for r in rep.spearman)]
+    out = [f"| set | (profile, RoI, pair) compared | within Δr_s ≤ {SPEARMAN_TOL} |",
+           "|---|---|---|"]
+    for s in sets:
+        good, n = agreement(rep.spearman, s)
+        out.append(f"| {SETS[s]} | {n} | {good} ({good / n:.1%}) |")
+    out += ["", "Two undefined r_s (a constant series in both) with the same flag count as "
+            "agreeing. Where they differ (all rows: `rom_spearman.csv`):", ""]
+    others = [r for r in rep.spearman if not r.ok]
+    if not others:
+        return [*out, "none.", ""]
+    out += ["| set | profile | RoI | pair | r_s FE | r_s ROM | Δr_s | why |",
+            "|---|---|---|---|---|---|---|---|"]
+    for r in others[:MAX_LISTED]:
+        fe, rom = ("—" if v is None else f"{v:+.3f}" for v in (r.r_s_fe, r.r_s_rom))
+        out.append(f"| {r.set} | {r.profile} | {r.roi} | {r.pair} | {fe} | {rom} | "
+                   f"{_number(r.delta, '.3f')} | {_cell(r.why)} |")
+    if len(others) > MAX_LISTED:
+        out += ["", f"... and {len(others) - MAX_LISTED} more in `rom_spearman.csv`."]
+    return [*out, "", "A Spearman r_s compares ranks: where a series is nearly flat, or the "
+            "reduced model's deviation is a fair part of the series' range, a deviation well "
+            "within the error targets can still reorder the ranks.", ""]
+
+
+def _number(v, fmt: str) -> str:
+    return format(v, fmt) if isinstance(v, int | float) else "—"
+
+
+def _speed_rows(speed: dict | None) -> list[str]:
+    if not speed:
+        return ["No speed measurement in this run (`rom/speed.json` absent).", ""]
+    s = speed
+    return ["| profile timed | FE (s, serial) | reduced model online (s, best of several) | "
+            "speed-up | first call incl. compilation (s) | batch of profiles | "
+            "batch (s/profile) |", "|---|---|---|---|---|---|---|",
+            f"| {s.get('profile', '—')} | {_number(s.get('fe_s'), '.3g')} | "
+            f"{_number(s.get('rom_s'), '.3g')} | {_number(s.get('speedup'), ',.0f')}× | "
+            f"{_number(s.get('compile_s'), '.3g')} | {s.get('batch_profiles', '—')} | "
+            f"{_number(s.get('batch_s_per_profile'), '.3g')} |", "",
+            "Both measured in this run on this machine: the FE's wall time of the profile run "
+            "serially, the reduced model's online time after compilation.", ""]
+
+
+def _of_target(ratio: float) -> str:
+    return f"{ratio:.1f} times the target" if ratio >= 1 else f"{ratio:.0%} of the target"
+
+
+def _worst_paragraphs(rep: RomReport) -> list[str]:
+    out = []
+    for w in rep.worst:
+        where = f" at RoI {w.roi}" if w.roi else ""
+        role = {True: "a held-out profile", False: "a training profile"}.get(w.held_out, "")
+        out += [f"**{SETS[w.set].capitalize()}:** the largest error relative to its target is "
+                f"{w.quantity}{where} of {w.profile}{f' ({role})' if role else ''}: "
+                f"{w.error:.2%} against {w.target:.0%} ({_of_target(w.error / w.target)})."
+                " Why: " + "; ".join(w.reasons) + ".", ""]
+    return out or ["No profile compared.", ""]
+
+
+def rom_section(rep: RomReport) -> list[str]:
+    """Section 4's Markdown lines (after its heading)."""
+    md = ["### 4.1 The reduced model", "", *_rom_model_rows(rep)]
+    if not rep.errors:
+        return [*md, "No reduced-model predictions of the profiles in this folder "
+                "(`rom/<profile>/timeseries.csv`): nothing to compare.", ""]
+    if rep.unpaired:
+        md += [f"Not compared (no FE result): {', '.join(rep.unpaired)}.", ""]
+    md += ["### 4.2 Errors of the reduced model", "",
+           "Error: max over time of |ROM − FE| divided by max |FE| of the same output, for a "
+           "quantity the worst of the RoIs A-E (in brackets). Targets: force 1 %, p 5 %, e1, "
+           "gmax, evol 2 %; **bold** is over its target. All rows: `rom_errors.csv`.", "",
+           *_quantity_rows(rep.errors, "rom"), "Per profile:", "",
+           *_profile_error_rows(rep.errors, "rom", True),
+           "### 4.3 Cross-validation (leave one out)", ""]
+    if rep.cv_run:
+        md += ["Each profile predicted by a reduced model trained on the other profiles "
+               "(same modes and ECSW tolerance).", "", *_quantity_rows(rep.errors, "cv"),
+               "Per profile:", "", *_profile_error_rows(rep.errors, "cv", False)]
+    else:
+        md += ["Cross-validation was not run in this output folder (no `rom/cv/`).", ""]
+    md += ["### 4.4 Spearman correlations, reduced model against FE", "",
+           *_spearman_rows(rep), "### 4.5 Online speed", "", *_speed_rows(rep.speed),
+           "### 4.6 Where the reduced model is worst, and why", "", *_worst_paragraphs(rep)]
+    for f in rep.figures:
+        md += [f"![{f.stem}]({f.name})", ""]
+    return md
+
+
 def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
-                   corr: list[CorrelationRow], figures: list[Path], rom: dict | None) -> str:
+                   corr: list[CorrelationRow], figures: list[Path],
+                   rom: RomReport | None = None) -> str:
+    """The report's Markdown; ``rom`` (section 4) None when no reduced model was trained."""
     md = [f"# pennate report (version {__version__}, configuration {config_hash(cfg)})", "",
           "## 1. The model and its parameters", "",
           "Every constant of this run; **[choice]** marks what the paper leaves out.", "",
           "| parameter | value | note |", "|---|---|---|"]
     for name, value, choice, note in parameter_rows(cfg):
-        md.append(f"| {name} | {value} | {'**[choice]** ' if choice else ''}{note} |")
+        md.append(f"| {name} | {_cell(value)} | {'**[choice]** ' if choice else ''}"
+                  f"{_cell(note)} |")
     md += ["", "Mesh and time-step convergence: see the README's *Verification* "
            "(`python -m fullfe.benchmarks.convergence`).", "",
            "### The runs", "", "| profile | force at t = 1 (N) | t95 (s) | Newton iterations |"
@@ -91,11 +257,11 @@ def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
     for f in figures:
         md += [f"![{f.stem}]({f.name})", ""]
     md += ["## 4. The reduced model against the FE", ""]
-    if rom:
-        md += [f"```\n{json.dumps(rom, indent=2)}\n```", ""]
+    if rom is not None:
+        md += rom_section(rom)
     else:
-        md += ["No reduced model in this output folder: the ROM comparison is not part of this "
-               "report (the `rom` package is in progress).", ""]
+        md += ["No reduced model in this output folder (no `rom/`): run `pennate reproduce` "
+               "(or `pennate rom train`) to add the comparison.", ""]
     return "\n".join(md)
 
 
@@ -106,14 +272,21 @@ def _inline(text: str) -> str:
     return re.sub(r"\*(.+?)\*", r"<i>\1</i>", text)
 
 
+def _split_row(row: str) -> list[str]:
+    """The cells of a Markdown table row; ``\\|`` is a literal '|' inside a cell."""
+    return re.split(r"(?<!\\)\|", row.strip().removeprefix("|").removesuffix("|"))
+
+
 def to_html(md: str, folder: Path) -> str:
-    """A small Markdown subset (headings, tables, paragraphs, images) to self-contained HTML."""
+    """A small Markdown subset (headings, tables, paragraphs, images; **bold**, *italic*,
+    `code`; ``\\|`` in a table cell) to self-contained HTML."""
     body, table = [], []
 
     def flush():
         if table:
             rows = [r for r in table if not re.match(r"^\|[-| ]+\|$", r)]
-            cells = [[_inline(c.strip()) for c in r.strip("|").split("|")] for r in rows]
+            cells = [[_inline(c.strip().replace("\\|", "|")) for c in _split_row(r)]
+                     for r in rows]
             head = "".join(f"<th>{c}</th>" for c in cells[0])
             rest = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>"
                            for r in cells[1:])

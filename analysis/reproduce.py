@@ -1,28 +1,88 @@
 """``pennate reproduce`` and ``pennate report``: the main job, end to end.
 
-The FE sweep of the profiles (resumable), the correlations, the claims, the figures and the
-report, all under one output folder.
+The FE sweep of the profiles (resumable), the reduced model trained, cross-validated and timed
+against it (``rom.evaluate.rom_stage``, resumable), the correlations, the claims, the figures
+and the report, all under one output folder.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import time
+from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
+from fullfe.config import config_hash
 from fullfe.io import read_json
 from fullfe.model import build_model
-from fullfe.profiles import parse_profiles
+from fullfe.profiles import PROFILE_NAMES, parse_profiles
 from fullfe.sweep import run_sweep
+from rom.io import read_meta
 
 from .claims import all_claims, write_claims
 from .correlations import correlation_table, write_correlations
 from .report import build_markdown, write_report
-from .results import load_all
+from .results import Result, load_all, load_result
+from .rom_compare import RomReport, compare, write_error_table, write_spearman_table
+
+
+def _rom_profiles(base: Path) -> dict[str, Result]:
+    """The reduced-model histories in ``base/<profile>/`` (none: {}), Table-4 order first."""
+    if not base.is_dir():
+        return {}
+    folders = [p for p in base.iterdir()
+               if p.is_dir() and not p.name.startswith(".") and (p / "timeseries.csv").is_file()]
+    rank = {n: i for i, n in enumerate(PROFILE_NAMES)}
+    folders.sort(key=lambda p: (rank.get(p.name, math.inf), p.name))
+    results = (load_result(p, "rom") for p in folders)
+    return {r.name: r for r in results}
+
+
+def _rom_meta(path: Path, log) -> tuple[dict, int | None]:
+    """The ROM file's metadata and its number of elements (the length of its weights)."""
+    if not path.is_file():
+        return {}, None
+    try:
+        meta = read_meta(path)
+        with np.load(path) as f:
+            n = int(f["weights"].size) if "weights" in f else meta.get("n_elements")
+    except (OSError, ValueError, KeyError) as err:
+        log(f"  warning: cannot read the reduced model '{path}': {err}")
+        return {}, None
+    return meta, n
+
+
+def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
+               figures: bool = True, log=print) -> RomReport | None:
+    """Compare ``out/rom`` (and ``out/rom/cv``) with the FE results; write
+    ``dest/rom_errors.csv``, ``dest/rom_spearman.csv`` and Figs. 17-18. None without
+    ``out/rom``."""
+    base = Path(out) / "rom"
+    if not base.is_dir():
+        return None
+    meta, n_elements = _rom_meta(base / "rom.npz", log)
+    rom = _rom_profiles(base)
+    cv = _rom_profiles(base / "cv") if (base / "cv").is_dir() else None
+    rep = compare(fe, rom, cv or None, meta, n_elements, read_json(base / "speed.json"), fe_hash)
+    write_error_table(rep.errors, dest / "rom_errors.csv")
+    write_spearman_table(rep.spearman, dest / "rom_spearman.csv")
+    log(f"  reduced model: {len(rom)} profile(s), cross-validation: "
+        f"{len(cv) if cv else 'not run'}")
+    if figures and rom:
+        from .figures_rom import rom_figures
+
+        paths = rom_figures(fe, rom, cv or None, rep.errors, dest)
+        rep = replace(rep, figures=[p for p in paths if p.suffix == ".png"])
+    return rep
 
 
 def report(out: Path, cfg: dict, figures: bool = True, log=print) -> Path:
-    """Analyse ``out/fe`` and write ``out/report/``; returns the HTML path."""
+    """Analyse ``out/fe`` (and ``out/rom`` when there is one: :func:`rom_report`) and write
+    ``out/report/``; returns the HTML path."""
     out = Path(out)
     dest = out / "report"
     results = load_all(out, "fe")
@@ -44,22 +104,53 @@ def report(out: Path, cfg: dict, figures: bool = True, log=print) -> Path:
         t0 = time.perf_counter()
         paths = [p for p in all_figures(results, build_model(cfg), dest) if p.suffix == ".png"]
         log(f"  {len(paths)} figures ({time.perf_counter() - t0:.0f} s)")
-    rom = read_json(out / "rom" / "summary.json")
+    fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
+    rom = rom_report(out, results, fe_hash, dest, figures=figures, log=log)
     md = build_markdown(cfg, metas, json.loads((dest / "claims.json").read_text()), corr,
                         paths, rom)
     return write_report(dest, md)[1]
 
 
+def _pcts(errors) -> str:
+    if not isinstance(errors, Mapping) or not errors:
+        return "—"
+    return ", ".join(f"{q} {e:.2%}" if isinstance(e, int | float) else f"{q} —"
+                     for q, e in errors.items())
+
+
+def rom_headline(summary: Mapping | None) -> list[str]:
+    """The reduced model's headline numbers from ``rom_stage``'s summary (any key missing)."""
+    if not isinstance(summary, Mapping):
+        return []
+    out = [f"  reduced model, held-out worst errors: {_pcts(summary.get('held_out_worst'))}"]
+    cv = summary.get("cv_worst")
+    out.append(f"  cross-validation worst errors: {_pcts(cv) if cv else 'not run'}")
+    speed = summary.get("speedup")
+    if isinstance(speed, int | float):
+        out.append(f"  online speed-up over the FE: {speed:,.0f}x")
+    return out
+
+
 def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = None,
-              figures: bool = True, log=print) -> int:
-    """The whole pipeline; returns the exit status (1 if a profile failed)."""
+              figures: bool = True, rom: bool = True, cv: bool = True, log=print) -> int:
+    """The whole pipeline; returns the exit status (1 if a profile failed). ``rom=False``
+    skips the reduced model; ``cv=False`` its leave-one-out cross-validation."""
     t0 = time.perf_counter()
     out = Path(out)
     failures = run_sweep(parse_profiles(profiles, float(cfg["time"]["duration"])), cfg, out,
                          jobs=jobs, log=log)
+    summary = None
+    if rom and failures:
+        log(f"skipping the reduced model: {len(failures)} FE profile(s) failed")
+    elif rom:
+        from rom.evaluate import rom_stage  # imported only when the reduced model is wanted
+
+        summary = rom_stage(out, cfg, log=log, cv=cv)
     html = report(out, cfg, figures=figures, log=log)
     claims = json.loads((out / "report" / "claims.json").read_text())
     log(f"\ndone in {time.perf_counter() - t0:.0f} s. Report: {html}")
     for c in claims:
         log(f"  claim {c['number']}: {c['verdict']}")
+    for line in rom_headline(summary):
+        log(line)
     return 1 if failures else 0

@@ -56,7 +56,12 @@ def load_config(path: str | Path | None = None, **overrides: Any) -> dict[str, A
 
 
 def config_hash(cfg: dict[str, Any]) -> str:
-    """A short stable hash of a configuration (sorted JSON), recorded with every output."""
+    """A short stable hash of a configuration (sorted JSON), recorded with every output.
+
+    The ``rom`` table configures the reduced model only, not the full one, so it is left out:
+    changing it does not invalidate the full model's results.
+    """
+    cfg = {k: v for k, v in cfg.items() if k != "rom"}
     blob = json.dumps(cfg, sort_keys=True, separators=(",", ":")).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 

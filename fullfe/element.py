@@ -85,11 +85,18 @@ def point_tangent(material, c3, state, dt, a):
     return g, dg
 
 
+def element_update(material, u_e, dNdX, wdet, state, dt, a):
+    """One pass of the stress update: internal force (4, 2) per unit thickness, new internal
+    state, F-bar (q, 2, 2), total and volumetric PK2 (Voigt, (q, 6)) at each Gauss point."""
+    c, pullback = jax.vjp(lambda u: cbar(u, dNdX, wdet), u_e)
+    g, (S, S_vol, new) = jax.vmap(point_stress, in_axes=(None, 0, 0, None, None))(
+        material, c, state, dt, a)
+    return pullback(g * wdet[:, None])[0], new, fbar2(u_e, dNdX, wdet), S, S_vol
+
+
 def element_residual(material, u_e, dNdX, wdet, state, dt, a):
     """Internal force (4, 2) of one element, per unit thickness."""
-    c, pullback = jax.vjp(lambda u: cbar(u, dNdX, wdet), u_e)
-    g, _ = jax.vmap(point_stress, in_axes=(None, 0, 0, None, None))(material, c, state, dt, a)
-    return pullback(g * wdet[:, None])[0]
+    return element_update(material, u_e, dNdX, wdet, state, dt, a)[0]
 
 
 def _cofactor_grad(F, dNdX):
@@ -190,10 +197,7 @@ def element_residual_tangent(material, u_e, dNdX, wdet, state, dt, a):
 def element_state(material, u_e, dNdX, wdet, state, dt, a):
     """At a converged state: new internal state, F-bar (q, 2, 2), total and volumetric
     PK2 (Voigt, (q, 6)) at each Gauss point."""
-    c = cbar(u_e, dNdX, wdet)
-    _, (S, S_vol, new) = jax.vmap(point_stress, in_axes=(None, 0, 0, None, None))(
-        material, c, state, dt, a)
-    return new, fbar2(u_e, dNdX, wdet), S, S_vol
+    return element_update(material, u_e, dNdX, wdet, state, dt, a)[1:]
 
 
 def element_init_state(material, u_e, dNdX, wdet):

@@ -59,6 +59,20 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def read_columns(path: Path) -> dict[str, np.ndarray]:
+    """A numeric CSV with a header row, as column name -> values (what :func:`write_csv`
+    wrote); a clear error for a missing or malformed file."""
+    import csv
+
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        data = np.asarray(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
+    except (OSError, ValueError, IndexError) as err:
+        raise ValueError(f"cannot read the numeric CSV '{path}': {err}") from err
+    return {c: data[:, i] for i, c in enumerate(rows[0])}
+
+
 def read_json(path: Path) -> dict | None:
     """The JSON at ``path``, or None if it is missing or unreadable (an interrupted run)."""
     try:

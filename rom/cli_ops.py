@@ -20,6 +20,7 @@ from fullfe.profiles import Profile, get_profile
 from fullfe.run import TIMESERIES_COLUMNS
 
 from .ecsw import ecsw_weights
+from .errors import output_errors, summary
 from .io import load_reductor, read_meta, save_reductor
 from .pod import pod
 from .reductor import GalerkinReductor
@@ -32,26 +33,16 @@ def rom_path(out: Path) -> Path:
     return Path(out) / "rom" / "rom.npz"
 
 
-def train(fom: MuscleModel, out: Path, profiles=TRAINING_PROFILES, modes: int | None = None,
-          tol: float | None = None, ecsw_rtol: float = 1e-4, normalize: bool = True,
-          log=print) -> Path:
-    """Train on the FE results under ``out/fe`` and save ``out/rom/rom.npz``."""
-    folders = [Path(out) / "fe" / p for p in profiles]
-    missing = [f.name for f in folders if not (f / "snapshots.npz").is_file()]
-    if missing:
-        raise ValueError(f"no FE snapshots for {missing} under {Path(out) / 'fe'}: run "
-                         f"`pennate fe --profiles {','.join(missing)} --out {out}` first")
-    from fullfe.io import read_json
+def rom_settings(cfg: dict) -> dict:
+    """The configuration's ``[rom]`` table with its defaults."""
+    rom = {"training": list(TRAINING_PROFILES), "modes": DEFAULT_MODES, "normalize": True,
+           "ecsw_rtol": 1e-4, **cfg.get("rom", {})}
+    return rom
 
-    other = [f.name for f in folders
-             if (read_json(f / "meta.json") or {}).get("config_hash") != fom.hash]
-    if other:
-        raise ValueError(f"the FE results {other} under {Path(out) / 'fe'} were not computed "
-                         f"with this configuration ({fom.hash}): pass the --config they used, "
-                         f"or rerun them")
-    snaps = [load_snapshots(f) for f in folders]
-    if any(s.u.shape[0] != fom.times().size for s in snaps):
-        raise ValueError("the FE snapshots have another time grid than the model: rerun them")
+
+def fit(fom: MuscleModel, snaps, modes: int | None = None, tol: float | None = None,
+        ecsw_rtol: float = 1e-4, normalize: bool = True, log=print):
+    """POD of the snapshots ``snaps`` and ECSW: ``(reductor, meta)``."""
     if modes is None and tol is None:
         modes = DEFAULT_MODES
     free = ~fom.problem.constrained()
@@ -66,15 +57,47 @@ def train(fom: MuscleModel, out: Path, profiles=TRAINING_PROFILES, modes: int | 
     weights, info = ecsw_weights(GalerkinReductor(fom, basis), snaps, rtol=ecsw_rtol)
     log(f"ECSW: {info['sampled'].size} of {weights.size} elements sampled, training residual "
         f"{info['residual']:.2e} ({time.perf_counter() - t0:.0f} s)")
-    profs = [get_profile(p, duration=float(fom.cfg["time"]["duration"])) for p in profiles]
-    meta = {"training_profiles": list(profiles), "modes": int(basis.shape[1]), "tol": tol,
-            "normalize": normalize, "ecsw_rtol": ecsw_rtol, "ecsw_residual": info["residual"],
+    T = float(fom.cfg["time"]["duration"])
+    profs = [get_profile(s.name, duration=T) for s in snaps]
+    meta = {"training_profiles": [s.name for s in snaps], "modes": int(basis.shape[1]),
+            "tol": tol, "normalize": normalize, "ecsw_rtol": ecsw_rtol,
+            "ecsw_residual": info["residual"], "n_elements": int(weights.size),
             "product": "euclidean (free dofs)", "singular_values": sv.tolist(),
             "envelope": {"A0": max(p.A0 for p in profs),
                          "rate": max(p.max_rate() for p in profs)}}
+    return GalerkinReductor(fom, basis, weights), meta
+
+
+def fe_results(fom: MuscleModel, out: Path, profiles) -> list:
+    """The FE snapshots of ``profiles`` under ``out/fe``, checked against ``fom``."""
+    from fullfe.io import read_json
+
+    folders = [Path(out) / "fe" / p for p in profiles]
+    missing = [f.name for f in folders if not (f / "snapshots.npz").is_file()]
+    if missing:
+        raise ValueError(f"no FE snapshots for {missing} under {Path(out) / 'fe'}: run "
+                         f"`pennate fe --profiles {','.join(missing)} --out {out}` first")
+    other = [f.name for f in folders
+             if (read_json(f / "meta.json") or {}).get("config_hash") != fom.hash]
+    if other:
+        raise ValueError(f"the FE results {other} under {Path(out) / 'fe'} were not computed "
+                         f"with this configuration ({fom.hash}): pass the --config they used, "
+                         f"or rerun them")
+    snaps = [load_snapshots(f) for f in folders]
+    if any(s.u.shape[0] != fom.times().size for s in snaps):
+        raise ValueError("the FE snapshots have another time grid than the model: rerun them")
+    return snaps
+
+
+def train(fom: MuscleModel, out: Path, profiles=TRAINING_PROFILES, modes: int | None = None,
+          tol: float | None = None, ecsw_rtol: float = 1e-4, normalize: bool = True,
+          log=print) -> Path:
+    """Train on the FE results under ``out/fe`` and save ``out/rom/rom.npz``."""
+    reductor, meta = fit(fom, fe_results(fom, out, profiles), modes, tol, ecsw_rtol,
+                         normalize, log)
     path = rom_path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_reductor(path, GalerkinReductor(fom, basis, weights), **meta)
+    save_reductor(path, reductor, **meta)
     log(f"saved {path}")
     return path
 
@@ -150,11 +173,8 @@ def _verify(fom, profile, res, log) -> dict:
     from .snapshots import fe_snapshots
 
     fe = fe_snapshots(fom, profile)
-    errs = {"force": float(np.max(np.abs(res["force"] - fe.force)) / np.max(np.abs(fe.force)))}
-    for q in ("p", "e1", "gmax", "evol"):
-        errs[q] = max(float(np.max(np.abs(res[f"{r}_{q}"] - fe.series[f"{r}_{q}"]))
-                            / max(np.max(np.abs(fe.series[f"{r}_{q}"])), 1e-30))
-                      for r in "ABCDE")
+    worst = summary(output_errors(res, fe.series))
+    errs = {q: worst[q] for q in ("force", "p", "e1", "gmax", "evol")}
     log("verify against the FE (max error / peak |FE|): "
         + ", ".join(f"{k} {v:.2%}" for k, v in errs.items())
         + f"; wall: FE {fe.wall_s:.1f} s, reduced {res['wall_s']:.2f} s (both with compilation;"

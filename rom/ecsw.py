@@ -81,38 +81,44 @@ def greedy_nnls(G: np.ndarray, b: np.ndarray, rtol: float = 1e-4, max_nonzero: i
     r"""Sparse :math:`w \ge 0` with :math:`\|Gw - b\| \le \mathrm{rtol}\,\|b\|`: Lawson-Hanson
     active-set NNLS that adds one column at a time and stops at the tolerance.
 
-    Returns ``(w, relative_residual)``.
+    The iterations work on the Gram matrix :math:`G^TG` and :math:`G^Tb` (one matrix product
+    of the tall ``G``, then only (n, n) work per iteration); the returned residual is
+    recomputed from ``G``. Returns ``(w, relative_residual)``.
     """
     G, b = np.asarray(G, dtype=float), np.asarray(b, dtype=float)
     n = G.shape[1]
     max_nonzero = n if max_nonzero is None else int(max_nonzero)
+    gram, c, bb = G.T @ G, G.T @ b, float(b @ b)
     w, active = np.zeros(n), np.zeros(n, dtype=bool)
-    bn = np.linalg.norm(b)
-    res, stalled = b.copy(), np.zeros(n, dtype=bool)
+    stalled = np.zeros(n, dtype=bool)
+
+    def res2(w):
+        return max(bb - 2.0 * w @ c + w @ gram @ w, 0.0)
+
     for _ in range(3 * n):  # each pass adds a column; drops are rare
-        if np.linalg.norm(res) <= rtol * bn or active.sum() >= max_nonzero:
+        if res2(w) <= rtol**2 * bb or active.sum() >= max_nonzero:
             break
-        grad = G.T @ res
+        grad = c - gram @ w
         grad[active | stalled] = -np.inf
         j = int(np.argmax(grad))
         if grad[j] <= 0:
             break
         active[j] = True
-        w = _nnls_inner(G, b, w, active)
+        w = _nnls_inner(gram, c, w, active)
         stalled[j] = not active[j]  # round-off refused it: do not try it again at once
         if active[j]:
             stalled[:] = False
-        res = b - G @ w
-    return w, float(np.linalg.norm(res) / bn)
+    return w, float(np.linalg.norm(G @ w - b) / np.sqrt(bb))
 
 
-def _nnls_inner(G, b, w, active):
-    """Least squares on the active columns, stepping back (and dropping columns) until the
-    solution is positive (the inner loop of Lawson-Hanson); updates ``active`` in place."""
+def _nnls_inner(gram, c, w, active):
+    """Least squares on the active columns (normal equations), stepping back (and dropping
+    columns) until the solution is positive (the inner loop of Lawson-Hanson); updates
+    ``active`` in place."""
     while True:
         idx = np.flatnonzero(active)
         z = np.zeros_like(w)
-        z[idx] = np.linalg.lstsq(G[:, idx], b, rcond=None)[0]
+        z[idx] = np.linalg.lstsq(gram[np.ix_(idx, idx)], c[idx], rcond=None)[0]
         if np.all(z[idx] > 0):
             return z
         neg = idx[z[idx] <= 0]

@@ -29,11 +29,13 @@ import jax
 import jax.numpy as jnp
 
 from fullfe.element import (
+    deformation_gradients,
     element_init_state,
     element_residual,
     element_residual_tangent,
-    element_state,
+    element_update,
 )
+from fullfe.materials.kinematics import det2
 from fullfe.quasistatic import SLOW
 
 _EL = (None, 0, 0, 0, 0, None, None)  # vmap over elements: material and (dt, a) shared
@@ -51,11 +53,17 @@ class GroupOperator(NamedTuple):
 
 
 class ReducedOperator(eqx.Module):
-    """Materials and evaluated elements of every group, and the out-of-plane thickness."""
+    """Materials and evaluated elements of every group, and the out-of-plane thickness.
+
+    In each group the elements with a positive weight come first: ``n_weighted[g]`` of them
+    enter the reduced residual, the others (support and RoI elements of zero weight) only the
+    outputs.
+    """
 
     materials: tuple
     groups: tuple
     thickness: float
+    n_weighted: tuple = eqx.field(static=True)
 
     @property
     def n_modes(self) -> int:
@@ -65,15 +73,18 @@ class ReducedOperator(eqx.Module):
 class NewtonControl(NamedTuple):
     r"""Newton stops when :math:`\|\delta q\| \le` ``xtol`` :math:`\|q\|` + ``xatol``.
 
-    ``max_iter``: evaluations of the reduced residual and tangent per attempt; a trial step is
-    halved at most ``max_halvings`` times (when it inverts an element or, in the damped
-    attempt, does not lower the residual).
+    ``max_iter``: evaluations of the reduced residual per attempt; a trial step is halved at
+    most ``max_halvings`` times (when it inverts an element or, in the damped attempt, does not
+    lower the residual). The tangent of an earlier evaluation is reused (chord steps) while the
+    residual falls by at least a factor ``refresh`` per evaluation; a slower fall recomputes it.
     """
 
-    xtol: float = 1e-10
+    xtol: float = 1e-8
     xatol: float = 1e-14
     max_iter: int = 25
     max_halvings: int = 8
+    refresh: float = 0.1
+    tangent_each_step: bool = False
 
 
 DEFAULT_CONTROL = NewtonControl()
@@ -91,10 +102,18 @@ def init_states(op: ReducedOperator, q):
                  for mat, go in zip(op.materials, op.groups, strict=True))
 
 
+def _weighted(op: ReducedOperator, states):
+    """Per group: (material, the weighted elements' operator rows, their states)."""
+    for mat, go, st, n in zip(op.materials, op.groups, states, op.n_weighted, strict=True):
+        head = slice(0, n)
+        yield mat, jax.tree.map(lambda x: x[head], go._replace(roi=go.roi[:0])), \
+            jax.tree.map(lambda x: x[head], st)  # noqa: B023 (used at once)
+
+
 def residual_tangent(op: ReducedOperator, q, states, dt, a):
     """Reduced residual (r,), tangent (r, r) and the smallest Gauss-point J."""
     R, K, jmin = 0.0, 0.0, jnp.inf
-    for mat, go, st in zip(op.materials, op.groups, states, strict=True):
+    for mat, go, st in _weighted(op, states):
         r, Ke, jm = jax.vmap(element_residual_tangent, in_axes=_EL)(
             mat, element_u(go, q), go.dNdX, go.wdet, st, dt, a)
         wphi = go.weight[:, None, None] * go.phi
@@ -104,24 +123,36 @@ def residual_tangent(op: ReducedOperator, q, states, dt, a):
     return R * op.thickness, K * op.thickness, jmin
 
 
+def residual(op: ReducedOperator, q, states, dt, a):
+    """Reduced residual (r,) and the smallest Gauss-point J (no tangent: about 4x cheaper)."""
+    R, jmin = 0.0, jnp.inf
+    for mat, go, st in _weighted(op, states):
+        u_e = element_u(go, q)
+        r = jax.vmap(element_residual, in_axes=_EL)(mat, u_e, go.dNdX, go.wdet, st, dt, a)
+        R = R + jnp.einsum("eir,ei->r", go.weight[:, None, None] * go.phi, r.reshape(-1, 8))
+        J = det2(jax.vmap(deformation_gradients)(u_e, go.dNdX))
+        jmin = jnp.minimum(jmin, jnp.min(J))
+    return R * op.thickness, jmin
+
+
 # growth of |R| a trial may cause, per attempt: full Newton from the extrapolated guess, full
 # Newton from the last converged state (the full model's retry), then monotone damped Newton
 _GROWTH = (jnp.inf, jnp.inf, 1.0)
 
 
-def newton(op: ReducedOperator, guess, q_last, states, dt, a, ctl: NewtonControl):
-    r"""Newton on :math:`R(q) = 0` with fall-backs: ``(q, evaluations, converged)``.
+def newton(op: ReducedOperator, guess, q_last, states, dt, a, K0, ctl: NewtonControl):
+    r"""Newton on :math:`R(q) = 0` with fall-backs: ``(q, K, evaluations, converged)``.
 
-    Attempt 0 is plain Newton (full steps) from ``guess``, as the full model, so that with all
-    modes the two agree to round-off. If it fails, attempt 1 restarts from ``q_last`` and
-    attempt 2 is damped Newton from ``q_last``: a trial :math:`q + \alpha\,\delta q` is kept
-    only when it lowers :math:`\|R\|`, else :math:`\alpha` is halved. (With an indefinite
-    tangent, the active fibre's, the Galerkin tangent can be nearly singular and a full step
-    jump far: a 40-mode basis of the coarse model diverged at one step of ``L_A1.0``.)
-    A trial that inverts an element is halved in every attempt. One loop pass is one
-    evaluation, whose tangent gives the next step when the trial is accepted; a single
-    residual-tangent trace keeps compilation short. Never raises inside jit: when every
-    attempt fails, ``converged = False``.
+    ``K0`` is the last tangent (of the previous step): an evaluation recomputes the tangent
+    only when the previous one did not lower :math:`\|R\|` by the factor ``ctl.refresh``
+    (chord steps otherwise; the converged solution is the same, the tangent only steers).
+    Attempt 0 starts from ``guess``, as the full model. If it fails, attempt 1 restarts from
+    ``q_last`` and attempt 2 is damped Newton from ``q_last``: a trial :math:`q + \alpha\,
+    \delta q` is kept only when it lowers :math:`\|R\|`, else :math:`\alpha` is halved. (With
+    an indefinite tangent, the active fibre's, the Galerkin tangent can be nearly singular and
+    a full step jump far.) A failed attempt always recomputes the tangent. A trial that inverts
+    an element is halved in every attempt. Never raises inside jit: when every attempt fails,
+    ``converged = False``.
     """
     growth = jnp.asarray(_GROWTH)
 
@@ -130,78 +161,88 @@ def newton(op: ReducedOperator, guess, q_last, states, dt, a, ctl: NewtonControl
                                    + ctl.xatol)
 
     def cond(c):
-        q, dq, rn, alpha, it, total, attempt = c
+        q, dq, rn, alpha, it, total, attempt, K, fresh = c
         return ~small(q, dq, rn) & (attempt < len(_GROWTH))
 
     def body(c):
-        q, dq, rn, alpha, it, total, attempt = c
+        q, dq, rn, alpha, it, total, attempt, K, fresh = c
         trial = q + alpha * dq
-        R, K, jmin = residual_tangent(op, trial, states, dt, a)
-        rt, new_dq = jnp.linalg.norm(R), -jnp.linalg.solve(K, R)
+
+        def with_tangent(_):
+            return residual_tangent(op, trial, states, dt, a)
+
+        def without(_):
+            R, jmin = residual(op, trial, states, dt, a)
+            return R, K, jmin
+
+        R, K_new, jmin = jax.lax.cond(fresh, with_tangent, without, None)
+        rt, new_dq = jnp.linalg.norm(R), -jnp.linalg.solve(K_new, R)
         accept = (jnp.isfinite(rt) & jnp.all(jnp.isfinite(new_dq)) & (jmin > 0)
                   & (rt < growth[attempt] * rn))
+        # an old tangent that steers badly is not blamed on the step: recompute, retry
+        stale = ~fresh & ~accept
+        # (near convergence |R| stalls at round-off: that is not slow)
+        tiny = jnp.linalg.norm(new_dq) <= 10 * (ctl.xtol * jnp.linalg.norm(trial) + ctl.xatol)
+        slow = accept & (rt > ctl.refresh * rn) & ~tiny
         q, dq = jnp.where(accept, trial, q), jnp.where(accept, new_dq, dq)
-        rn, alpha = jnp.where(accept, rt, rn), jnp.where(accept, 1.0, 0.5 * alpha)
+        rn = jnp.where(accept, rt, rn)
+        alpha = jnp.where(accept, 1.0, jnp.where(stale, 0.0, 0.5 * alpha))
         it = it + accept
-        fail = (alpha < 0.5**ctl.max_halvings) | (it >= ctl.max_iter)
+        fail = ~stale & ((alpha < 0.5**ctl.max_halvings) | (it >= ctl.max_iter))
         # a failed attempt restarts at q_last with a zero step: its first trial is q_last
         q, dq = jnp.where(fail, q_last, q), jnp.where(fail, 0.0, dq)
         rn, alpha = jnp.where(fail, jnp.inf, rn), jnp.where(fail, 0.0, alpha)
-        return q, dq, rn, alpha, jnp.where(fail, 0, it), total + 1, attempt + fail
+        fresh = stale | slow | fail | (attempt > 0)
+        return (q, dq, rn, alpha, jnp.where(fail, 0, it), total + 1, attempt + fail, K_new,
+                fresh)
 
     zero = jnp.zeros_like(guess)
-    c = (guess, zero, jnp.array(jnp.inf), jnp.array(0.0), 0, 0, 0)
-    q, dq, rn, _, _, total, attempt = jax.lax.while_loop(cond, body, c)
-    return q + dq, total, small(q, dq, rn)
+    c = (guess, zero, jnp.array(jnp.inf), jnp.array(1.0), 0, 0, 0, K0,
+         jnp.array(ctl.tangent_each_step))
+    # the first trial is the guess itself (alpha * zero step)
+    q, dq, rn, _, _, total, attempt, K, _ = jax.lax.while_loop(cond, body, c)
+    return q + dq, K, total, small(q, dq, rn)
 
 
 def outputs(op: ReducedOperator, q, states, dt, a):
-    """At a converged ``q``: new states, the force (N) and, per group, the RoI elements'
-    (F-bar, S, S_vol) at the Gauss points."""
+    """At a converged ``q``, one stress update of every evaluated element: the new states,
+    the force (N) and, per group, the RoI elements' (F-bar, S, S_vol) at the Gauss points."""
     new, fields, force = [], [], 0.0
     for mat, go, st in zip(op.materials, op.groups, states, strict=True):
-        u_e = element_u(go, q)
-        s, Fb, S, S_vol = jax.vmap(element_state, in_axes=_EL)(mat, u_e, go.dNdX, go.wdet,
-                                                                st, dt, a)
-        r = jax.vmap(element_residual, in_axes=_EL)(mat, u_e, go.dNdX, go.wdet, st, dt, a)
+        r, s, Fb, S, S_vol = jax.vmap(element_update, in_axes=_EL)(
+            mat, element_u(go, q), go.dNdX, go.wdet, st, dt, a)
         force = force - op.thickness * jnp.sum(go.force * r.reshape(-1, 8))
         new.append(s)
         fields.append((Fb[go.roi], S[go.roi], S_vol[go.roi]))
     return tuple(new), force, tuple(fields)
 
 
-def solve_history(op: ReducedOperator, times, activation, ctl: NewtonControl = DEFAULT_CONTROL):
-    """Reduced solution through ``times`` (nt,) under ``activation`` (nt,) values.
+class StepState(NamedTuple):
+    """What one quasi-static step carries to the next: the reduced coordinates now and before
+    (for the extrapolated guess), the last step length and the last tangent."""
 
-    The first instant is a step of length :data:`~fullfe.quasistatic.SLOW` from the
-    history-free state at ``q = 0``: Prony gains and fibre rate vanish, so it is the full
-    model's start (relaxed equilibrium, zero rate) and the whole history is one scan.
-    Returns a dict of per-time arrays: ``q`` (nt, r), ``force`` (nt,), ``fields`` (per group
-    (F-bar, S, S_vol) of the RoI elements), ``iterations`` (nt,) and ``converged`` (nt,).
-    """
+    q: jax.Array
+    q_prev: jax.Array
+    dt_prev: jax.Array
+    K: jax.Array
 
-    def step(carry, x):
-        q, q_prev, states, dt_prev = carry
-        dt, a = x
-        guess = q + (q - q_prev) * (dt / dt_prev)  # the full model's extrapolated guess
-        q1, it, ok = newton(op, guess, q, states, dt, a, ctl)
-        new, f, fl = outputs(op, q1, states, dt, a)
-        return (q1, q, new, dt), (q1, f, fl, it, ok)
 
+def start(op: ReducedOperator, a0, ctl: NewtonControl = DEFAULT_CONTROL):
+    """The first instant: a step of length :data:`~fullfe.quasistatic.SLOW` from the
+    history-free state at ``q = 0`` (Prony gains and fibre rate vanish: the full model's
+    relaxed start). Returns ``(StepState, states, force, fields, iterations, converged)``."""
     q = jnp.zeros(op.n_modes)
-    dts = jnp.concatenate([jnp.array([SLOW]), jnp.diff(times)])
-    _, (qs, fs, fls, its, oks) = jax.lax.scan(step, (q, q, init_states(op, q), SLOW),
-                                             (dts, activation))
-    return {"q": qs, "force": fs, "fields": fls, "iterations": its, "converged": oks}
+    states = init_states(op, q)
+    K = residual_tangent(op, q, states, SLOW, a0)[1]
+    st = StepState(q, q, jnp.asarray(SLOW), K)
+    return step(op, st, states, SLOW, a0, ctl)
 
 
-solve = jax.jit(solve_history, static_argnames="ctl")
-"""Jitted :func:`solve_history` (one history)."""
-
-
-def _solve_many(op, times, activations, ctl=DEFAULT_CONTROL):
-    return jax.vmap(lambda a: solve_history(op, times, a, ctl))(activations)
-
-
-solve_batch = jax.jit(_solve_many, static_argnames="ctl")
-"""Jitted :func:`solve_history` over a batch of activation histories (n_profiles, nt)."""
+def step(op: ReducedOperator, st: StepState, states, dt, a, ctl: NewtonControl):
+    """One quasi-static step of length ``dt`` to activation ``a``: equilibrium by Newton from
+    the full model's extrapolated guess, then the stress update of every evaluated element.
+    Returns ``(StepState, states, force, fields, iterations, converged)``."""
+    guess = st.q + (st.q - st.q_prev) * (dt / st.dt_prev)
+    q1, K, it, ok = newton(op, guess, st.q, states, dt, a, st.K, ctl)
+    new, force, fields = outputs(op, q1, states, dt, a)
+    return StepState(q1, st.q, jnp.asarray(dt, dtype=q1.dtype), K), new, force, fields, it, ok

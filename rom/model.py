@@ -10,7 +10,8 @@ import numpy as np
 from fullfe.outputs import QUANTITIES, point_quantities
 from fullfe.profiles import get_profile
 
-from .galerkin import NewtonControl, ReducedOperator, solve, solve_batch
+from .dynamics import solve, solve_batch
+from .galerkin import NewtonControl, ReducedOperator
 
 
 def activation_history(mu, times: np.ndarray) -> np.ndarray:
@@ -53,11 +54,13 @@ class ReducedModel:
         wall = time.perf_counter() - t0
         return self._finish(out, a, wall)
 
-    def solve_many(self, mus) -> list[dict]:
-        """Outputs of several profiles, solved together (vmapped)."""
+    def solve_many(self, mus, batch_size: int | None = None) -> list[dict]:
+        """Outputs of several profiles in one call: ``batch_size`` of them vmapped at a time
+        (``None``: one after the other inside the call, fastest on a CPU)."""
         A = np.stack([activation_history(m, self.times) for m in mus])
         t0 = time.perf_counter()
-        out = solve_batch(self.op, jnp.asarray(self.times), jnp.asarray(A), self.control)
+        out = solve_batch(self.op, jnp.asarray(self.times), jnp.asarray(A), self.control,
+                          batch_size)
         out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
         wall = time.perf_counter() - t0
         res = []
@@ -73,7 +76,8 @@ class ReducedModel:
         res = {"times": self.times, "activation": a, "force": out["force"], "q": out["q"],
                "iterations": out["iterations"], "converged": out["converged"], "wall_s": wall}
         for name, (e, q, w) in self.sampler.roi_index.items():
-            rows = np.searchsorted(self.roi_rows, e)
+            order = np.argsort(self.roi_rows)
+            rows = order[np.searchsorted(self.roi_rows, e, sorter=order)]
             for k in QUANTITIES:
                 res[f"{name}_{k}"] = np.sum(qp[k][:, rows, q] * w, axis=-1)
         return res

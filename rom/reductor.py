@@ -9,15 +9,24 @@ quantities).
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from fullfe.assembly import element_dofs, quad_geometry
+from fullfe.materials.laws import Muscle
 from fullfe.model import MuscleModel
 from fullfe.outputs import build_sampler
 
 from .galerkin import DEFAULT_CONTROL, GroupOperator, NewtonControl, ReducedOperator
 from .model import ReducedModel
+
+
+def with_rate_lag(material, lag: float):
+    """The material with the fibre-rate lag ``lag`` (s); materials without one unchanged."""
+    if not isinstance(material, Muscle):
+        return material
+    return eqx.tree_at(lambda m: m.rate_lag, material, lag)
 
 
 class GalerkinReductor:
@@ -64,7 +73,8 @@ class GalerkinReductor:
         return phi
 
     def evaluated(self, g: int) -> tuple[np.ndarray, np.ndarray]:
-        """Group-local indices of the elements group ``g`` evaluates, and their RoI rows."""
+        """Group-local indices of the elements group ``g`` evaluates (those with a positive
+        weight first), and their RoI rows."""
         grp = self.groups[g]
         keep = self.weights[grp.elements] > 0
         keep |= self._force_coefficients(grp.elements).any(axis=1)
@@ -73,6 +83,7 @@ class GalerkinReductor:
             for e, _, _ in self.sampler.roi_index.values():
                 roi[e] = True
         local = np.flatnonzero(keep | roi)
+        local = local[np.argsort(self.weights[grp.elements[local]] == 0, kind="stable")]
         return local, np.flatnonzero(roi[local])
 
     def _force_coefficients(self, elements: np.ndarray) -> np.ndarray:
@@ -80,20 +91,49 @@ class GalerkinReductor:
         bottom = self.fom.force_dofs()
         return np.isin(element_dofs(self.problem.mesh)[elements], bottom).astype(float)
 
-    def reduce(self, control: NewtonControl = DEFAULT_CONTROL) -> ReducedModel:
+    def reduce(self, control: NewtonControl | None = None,
+               rate_lag: float | None = None, bucket: int = 8) -> ReducedModel:
+        """The reduced model. ``control`` and ``rate_lag`` (the lag of the fibre stretch rate,
+        s) default to the configuration's ``[rom]`` table; ``bucket``: the evaluated elements
+        are padded (weight 0) to a multiple of it, so that models of similar size (e.g. the
+        folds of a cross-validation) share one JIT compilation."""
+        rom_cfg = self.fom.cfg.get("rom", {})
+        if control is None:
+            control = DEFAULT_CONTROL._replace(xtol=float(rom_cfg.get("xtol",
+                                                                     DEFAULT_CONTROL.xtol)))
+        lag = float(rom_cfg.get("rate_lag", 0.0) if rate_lag is None else rate_lag)
+        if not (np.isfinite(lag) and lag >= 0):
+            raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")
         dNdX, wdet = quad_geometry(self.problem.mesh)
         phi = self.full_basis()
         dofs = element_dofs(self.problem.mesh)
-        groups, rois = [], []
+        groups, rois, n_weighted = [], [], []
         for g, grp in enumerate(self.groups):
             local, roi = self.evaluated(g)
-            el = grp.elements[local]
+            mask = np.zeros(local.size, dtype=bool)
+            mask[roi] = True
+            n_w = int(np.count_nonzero(self.weights[grp.elements[local]] > 0))
+            # pad each block to a multiple of `bucket` rows of weight 0 (copies of an evaluated
+            # element, no force, not a RoI): models of similar size share one compilation
+            rows, keep = [], []
+            for block in (slice(0, n_w), slice(n_w, None)):
+                b = local[block]
+                pad = (-b.size) % bucket if b.size else 0
+                rows.append(np.concatenate([b, np.full(pad, local[0])]))
+                keep.append(np.concatenate([np.ones(b.size, bool), np.zeros(pad, bool)]))
+            rows, keep = np.concatenate(rows), np.concatenate(keep)
+            roi_mask = np.zeros(rows.size, dtype=bool)
+            roi_mask[np.flatnonzero(keep)] = mask
+            el = grp.elements[rows]
+            n_weighted.append(n_w + ((-n_w) % bucket if n_w else 0))
             groups.append(GroupOperator(
                 phi=jnp.asarray(phi[dofs[el]]), dNdX=jnp.asarray(dNdX[el]),
-                wdet=jnp.asarray(wdet[el]), weight=jnp.asarray(self.weights[el]),
-                force=jnp.asarray(self._force_coefficients(el)), roi=jnp.asarray(roi)))
-            rois.append(local[roi])
-        op = ReducedOperator(tuple(g.material for g in self.groups), tuple(groups),
-                             float(self.problem.thickness))
+                wdet=jnp.asarray(wdet[el]), weight=jnp.asarray(self.weights[el] * keep),
+                force=jnp.asarray(self._force_coefficients(el) * keep[:, None]),
+                roi=jnp.asarray(np.flatnonzero(roi_mask))))
+            rois.append(rows[roi_mask])
+        materials = tuple(with_rate_lag(g.material, lag) for g in self.groups)
+        op = ReducedOperator(materials, tuple(groups), float(self.problem.thickness),
+                             tuple(n_weighted))
         return ReducedModel(op, self.fom.times(), self.sampler, rois[self.belly], self.belly,
                             self.fom.geometry.fibre_direction(), control, self)

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from fullfe.io import read_json
+from fullfe.io import read_columns, read_json
 from fullfe.model import MuscleModel
 from fullfe.profiles import get_profile
 from fullfe.run import TIMESERIES_COLUMNS, run_profile
@@ -55,10 +54,7 @@ def load_snapshots(folder: str | Path) -> Snapshots:
         raise ValueError(f"'{folder}' holds no snapshots.npz (run the full model with out=...)")
     with np.load(folder / "snapshots.npz", allow_pickle=False) as f:
         times, activation, u, force = f["times"], f["activation"], f["u"], f["force"]
-    with open(folder / "timeseries.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    data = np.asarray(rows[1:], dtype=float)
-    series = {c: data[:, i] for i, c in enumerate(rows[0]) if c != "t"}
+    series = {c: v for c, v in read_columns(folder / "timeseries.csv").items() if c != "t"}
     series["force"] = force
     wall = (read_json(folder / "meta.json") or {}).get("wall_s", np.nan)
     return Snapshots(folder.name, times, activation, u, series, float(wall))

@@ -22,27 +22,21 @@ from fullfe.model import build_model
 from fullfe.profiles import PROFILE_NAMES
 
 from .ecsw import ecsw_weights
+from .errors import output_errors as errors_by_output
+from .errors import summary
 from .pod import pod
 from .products import energy_product, mass_product
 from .reductor import GalerkinReductor
 from .snapshots import HELD_OUT_PROFILE, TRAINING_PROFILES, fe_snapshots, snapshot_matrix
 
-ROIS = "ABCDE"
 ERROR_GROUPS = {"force": ("force",), "p": ("p",), "p_hyd": ("p_hyd",),
                 "strain": ("e1", "e3", "gmax", "evol")}
 
 
 def output_errors(rom: dict, fe) -> dict[str, float]:
-    """Relative max-over-time errors of the force, the pressures and the strains."""
-    def rel(key):
-        ref = fe.series[key]
-        return float(np.max(np.abs(rom[key] - ref)) / np.max(np.abs(ref)))
-
-    out = {"force": rel("force")}
-    for name, qs in ERROR_GROUPS.items():
-        if name != "force":
-            out[name] = max(rel(f"{r}_{q}") for r in ROIS for q in qs)
-    return out
+    """Worst relative errors of the force, the pressures and the strains (over the RoIs)."""
+    worst = summary(errors_by_output(rom, fe.series))
+    return {name: max(worst[q] for q in qs) for name, qs in ERROR_GROUPS.items()}
 
 
 def product_matrix(name: str, problem):

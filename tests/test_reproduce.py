@@ -12,7 +12,8 @@ from fullfe.config import load_config
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    cfg = load_config(mesh={"n_fibre": 4, "n_along": 8, "n_strip": 1}, time={"steps": 8})
+    cfg = load_config(mesh={"n_fibre": 4, "n_along": 8, "n_strip": 1}, time={"steps": 8},
+                      rom={"training": ["L_A0.5", "NL10_A0.1"], "modes": 8})
     logs = []
     status = reproduce(out, cfg, profiles="L_A0.5,NL10_A0.5,NL10_A0.1", jobs=1, log=logs.append)
     assert status == 0
@@ -25,7 +26,7 @@ def test_report_files(out):
     md = (rep / "report.md").read_text()
     assert "## 2. The paper's findings" in md and "**[choice]**" in md
     html = (rep / "index.html").read_text()
-    assert html.count("data:image/png;base64,") == 16  # every figure embedded
+    assert html.count("data:image/png;base64,") == 18  # every figure embedded (2 of the ROM)
     assert "<table>" in html
     for n in (1, 2, 3, 4, 8, 16):
         assert (rep / f"fig{n:02d}.png").stat().st_size > 10_000
@@ -41,3 +42,24 @@ def test_correlations_consistent(out):
     assert len(lin) == 5  # five RoIs
     assert all(float(r["r_s"]) > 0.9 for r in lin)  # strains track force (linear profile)
     assert all(int(r["n"]) == 8 for r in lin)  # t = 0 excluded
+
+
+def test_reduced_model_outputs(out):
+    """The ROM stage: trained on two profiles, predicts all three, cross-validated, timed, and
+    reported against the FE."""
+    rom = out / "rom"
+    assert (rom / "rom.npz").is_file()
+    for name in ("L_A0.5", "NL10_A0.5", "NL10_A0.1"):
+        meta = json.loads((rom / name / "meta.json").read_text())
+        assert meta["held_out"] == (name == "NL10_A0.5")
+        assert (rom / "cv" / name / "timeseries.csv").is_file()
+    speed = json.loads((rom / "speed.json").read_text())
+    assert speed["fe_s"] > 0 and speed["rom_s"] > 0
+    with open(out / "report" / "rom_errors.csv") as f:
+        rows = list(csv.DictReader(f))
+    force = [r for r in rows if r["quantity"] == "force" and r["set"] == "rom"]
+    assert len(force) == 3
+    # trained on L_A0.5 with 8 modes: its own force is reproduced closely
+    assert float(next(r for r in force if r["profile"] == "L_A0.5")["error"]) < 0.01
+    md = (out / "report" / "report.md").read_text()
+    assert "Cross-validation" in md and "speed" in md.lower()

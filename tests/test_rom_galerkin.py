@@ -1,4 +1,5 @@
-"""The reduced model with every mode and every element is the full model."""
+"""The reduced model with every mode and every element (and no lag of the fibre rate) is
+the full model."""
 
 import numpy as np
 import pytest
@@ -15,7 +16,8 @@ def full_rank(coarse_cfg):
     fom = build_model(coarse_cfg)
     fe = fe_snapshots(fom, PROFILE)
     reductor = GalerkinReductor(fom, np.eye(int((~fom.problem.constrained()).sum())))
-    return fe, reductor, reductor.reduce().solve(PROFILE)
+    # rate_lag = 0: the full model's backward-difference fibre rate, the same discrete equations
+    return fe, reductor, reductor.reduce(rate_lag=0.0).solve(PROFILE)
 
 
 def _rel(a, b):

@@ -49,7 +49,7 @@ class MuscleState(NamedTuple):
     S_vol: jax.Array  # hyperelastic volumetric PK2 (6,)
     H: jax.Array  # deviatoric Prony variables (n_terms, 6)
     L: jax.Array  # volumetric Prony variables (n_terms, 6)
-    lam: jax.Array  # fibre stretch at the last step (for the backward-difference rate)
+    lam: jax.Array  # fibre stretch at the last step (lagged stretch if rate_lag > 0)
 
 
 class Tendon(eqx.Module):
@@ -83,6 +83,11 @@ class Muscle(eqx.Module):
     fibre: FibreParams
     g: jax.Array  # Prony gains (n_terms,), the same for deviatoric and volumetric parts
     tau: jax.Array  # Prony times (n_terms,), s
+    # Lag eps (s) of the fibre stretch rate: the state's ``lam`` is a lagged stretch l with
+    # dl/dt = (lambda - l)/eps, advanced by implicit Euler, and f_V sees v = (lambda - l)/eps
+    # = (lambda_{n+1} - l_n)/(eps + dt). eps = 0 (the full model) is the backward difference
+    # of MODEL.md; the reduced model's ODE form uses eps > 0 (rom/dynamics.py).
+    rate_lag: float = 0.0
 
     def split(self, c):
         """Hyperelastic deviatoric (Eq. 3) and volumetric (Eq. 4) PK2 stresses (Voigt)."""
@@ -105,7 +110,8 @@ class Muscle(eqx.Module):
         H = prony_update(state.H, S_dev_t - state.S_dev, dt, self.tau)
         L = prony_update(state.L, S_vol_t - state.S_vol, dt, self.tau)
         lam = self.fibre_stretch(c)
-        S_fb = fibre_pk2(lam, (lam - state.lam) / dt, a, self.fibre)
+        rate = (lam - state.lam) / (dt + self.rate_lag)
+        S_fb = fibre_pk2(lam, rate, a, self.fibre)
         S_vol = prony_stress(S_vol_t, L, self.g)
         S = prony_stress(S_dev_t, H, self.g) + S_vol + S_fb
-        return S, S_vol, MuscleState(S_dev_t, S_vol_t, H, L, lam)
+        return S, S_vol, MuscleState(S_dev_t, S_vol_t, H, L, state.lam + dt * rate)

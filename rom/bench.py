@@ -1,0 +1,91 @@
+"""``pennate bench rom``: the reduced model's speed against the FE, measured side by side.
+
+In one run on one machine: the FE wall time per profile (serial, this process), the reduced
+model's online time per profile after compilation (the model's 100 steps), its compile time
+(first call), the throughput of a batch of random profiles (one call; ``vmap`` chunks or a
+sequential loop inside the call), and the wall time of a CLI query with a warm compilation
+cache (a fresh ``pennate query`` process). It needs a trained model under ``--out``
+(``pennate rom train``) and prints a table with the ratios.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fullfe.model import MuscleModel
+
+from .cli_ops import rom_path
+from .io import load_reductor
+from .snapshots import HELD_OUT_PROFILE, fe_snapshots
+
+
+def random_profiles(n: int, times: np.ndarray, seed: int = 0, a_max: float = 1.0) -> np.ndarray:
+    """``n`` random activation histories (n, nt) in [0, a_max]: a smooth ramp
+    ``A0 (t/T)^k`` with random ``A0`` and exponent, the shapes of Table 4 and between."""
+    rng = np.random.default_rng(seed)
+    s = (times - times[0]) / (times[-1] - times[0])
+    A0 = rng.uniform(0.1, a_max, n)[:, None]
+    k = rng.uniform(1.0, 10.0, n)[:, None]
+    return A0 * s[None, :] ** k
+
+
+def _best(f, repeat: int) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None, 8),
+              repeat: int = 3, cli: bool = True, log=print) -> dict:
+    """Measure and print; returns the numbers."""
+    path = rom_path(out)
+    if not path.is_file():
+        raise ValueError(f"no reduced model at '{path}': run `pennate rom train --from {out}`")
+    model = load_reductor(path, fom).reduce()
+    name = HELD_OUT_PROFILE
+    log(f"reduced model {path}: {model.n_modes} modes, "
+        f"{sum(model.op.n_weighted)} weighted elements (padded) of {fom.mesh.t.shape[1]}")
+    fe_snapshots(fom, name)  # compiles the FE kernels
+    fe_s = min(fe_snapshots(fom, name).wall_s for _ in range(repeat))
+    t0 = time.perf_counter()
+    model.solve(name)
+    first = time.perf_counter() - t0
+    rom_s = _best(lambda: model.solve(name), repeat)
+    rows = [("FE, one profile (serial)", fe_s, 1.0),
+            ("reduced, one profile (after compilation)", rom_s, fe_s / rom_s),
+            ("reduced, first call (compilation + solve)", first, fe_s / first)]
+    res = {"profile": name, "fe_s": fe_s, "rom_s": rom_s, "compile_s": first - rom_s,
+           "speedup": fe_s / rom_s}
+    A = random_profiles(batch, model.times)
+    for bs in batch_sizes:
+        model.solve_many(A[:2], batch_size=bs)  # compile
+        t0 = time.perf_counter()
+        outs = model.solve_many(A, batch_size=bs)
+        wall = time.perf_counter() - t0
+        ok = int(sum(bool(o["converged"].all()) for o in outs))
+        label = "one at a time" if bs is None else f"vmap chunks of {bs}"
+        rows.append((f"reduced, {batch} random profiles ({label}; {ok} converged)", wall,
+                     fe_s * batch / wall))
+        res[f"batch_s[{label}]"] = wall
+    if cli:
+        cmd = [sys.executable, "-m", "analysis.cli", "query", "--profile", name, "--out",
+               str(out)]
+        subprocess.run(cmd, check=True, capture_output=True)  # warms the cache
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        res["cli_s"] = time.perf_counter() - t0
+        rows.append(("CLI query, warm compilation cache (new process)", res["cli_s"],
+                     fe_s / res["cli_s"]))
+    log(f"\n{'':<62} {'wall (s)':>10} {'FE / this':>10}")
+    for label, wall, ratio in rows:
+        log(f"{label:<62} {wall:>10.3f} {ratio:>10.1f}")
+    log("\ntargets: reduced >= 100x the FE per profile; 1,000 profiles < 10 s; CLI query < 3 s")
+    return res

@@ -1,0 +1,79 @@
+"""The reduced model's time integration (rom/dynamics.py): the diffrax solver, the lag of the
+fibre stretch rate (the DAE's treatment) and its error, measured against the full model."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fullfe.model import build_model
+from rom import galerkin
+from rom.dynamics import Y, rates
+from rom.reductor import GalerkinReductor
+from rom.snapshots import fe_snapshots
+
+PROFILE = "NL10_A0.3"
+
+
+@pytest.fixture(scope="module")
+def full_rank(coarse_cfg):
+    fom = build_model(coarse_cfg)
+    fe = fe_snapshots(fom, PROFILE)
+    return fom, fe, GalerkinReductor(fom, np.eye(int((~fom.problem.constrained()).sum())))
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def test_default_lag_reproduces_the_fe_force_to_1e_3(full_rank):
+    """The issue's consistency check: all modes, every element, the default lag eps."""
+    fom, fe, red = full_rank
+    rom = red.reduce().solve(PROFILE)
+    assert fom.cfg["rom"]["rate_lag"] > 0
+    assert rom["converged"].all()
+    err = _rel(rom["force"], fe.force)
+    assert 0 < err < 1e-3, err
+
+
+def test_lag_error_is_first_order_in_eps(full_rank):
+    """The DAE's only error against the full model is the lag: O(eps) as eps -> 0."""
+    _, fe, red = full_rank
+    errs = [_rel(red.reduce(rate_lag=eps).solve(PROFILE)["force"], fe.force)
+            for eps in (1e-2, 1e-3)]
+    assert 5 < errs[0] / errs[1] < 20, errs
+
+
+def test_a_step_integrates_the_continuous_prony_form(full_rank):
+    r"""Over a short step the change of :math:`z = H - \tilde S` is the trapezoidal mean of
+    the vector field :func:`rom.dynamics.rates` at both ends (the exponential integrator is
+    second order), and :math:`\ell` follows its implicit-Euler update."""
+    _, _, red = full_rank
+    model = red.reduce(rate_lag=1e-3)
+    op, ctl = model.op, galerkin.DEFAULT_CONTROL
+    step = jax.jit(galerkin.step, static_argnames="ctl")
+    st, states, *_ = galerkin.start(op, 0.0, ctl)
+    for k in range(3):  # build up a history
+        st, states, *_ = step(op, st, states, 0.1, 0.1 * (k + 1), ctl)
+    h = 1e-3
+    st1, states1, f, fl, it, ok = step(op, st, states, h, 0.305, ctl)
+    assert bool(ok)
+    y = [Y(s, q, f, fl, jnp.asarray(0.0), jnp.asarray(1.0)) for s, q in
+         ((states, st.q), (states1, st1.q))]
+    r0, r1 = (rates(op, yy).states[0] for yy in y)
+    z0, z1 = (s[0].H - s[0].S_dev[:, :, None, :] for s in (states, states1))
+    mean = 0.5 * (r0.H + r1.H)
+    np.testing.assert_allclose((z1 - z0) / h, mean, atol=1e-3 * float(jnp.max(jnp.abs(mean))))
+    lam = states1[0].lam + 1e-3 * r1.lam  # l1 + eps (lambda1 - l1)/eps = lambda1
+    dl = (states1[0].lam - states[0].lam) / h
+    np.testing.assert_allclose(dl, r1.lam, rtol=1e-8, atol=1e-12)  # implicit Euler
+    assert float(jnp.max(jnp.abs(lam - states[0].lam))) > 0
+
+
+def test_a_failed_step_is_reported_not_raised(full_rank):
+    _, _, red = full_rank
+    model = red.reduce(control=galerkin.DEFAULT_CONTROL._replace(max_iter=1, max_halvings=0))
+    out = model.solve(PROFILE)
+    assert not out["converged"].all()
+    k = int(np.argmin(out["converged"]))
+    assert not out["converged"][k:].any()  # nothing after a failure counts as converged
