@@ -140,7 +140,7 @@ def ecsw_weights(reductor, snapshots, rtol: float = 1e-4, max_nonzero: int | Non
     from .reductor import GalerkinReductor
 
     full = GalerkinReductor(reductor.fom, reductor.basis)  # every element, weight 1
-    op = full.reduce().op
+    op = full.reduce(bucket=1).op  # no padding: the rows are the evaluated elements
     cols = [g.elements[full.evaluated(i)[0]] for i, g in enumerate(full.groups)]
     order = np.concatenate(cols)
     blocks = []

@@ -77,6 +77,9 @@ class NewtonControl(NamedTuple):
     most ``max_halvings`` times (when it inverts an element or, in the damped attempt, does not
     lower the residual). The tangent of an earlier evaluation is reused (chord steps) while the
     residual falls by at least a factor ``refresh`` per evaluation; a slower fall recomputes it.
+    ``tangent_each_step``: a fresh tangent at each step's first evaluation (without it, the
+    last step's tangent: faster on the training profiles, but it failed to converge on the
+    cross-validation fold that holds out NL10_A1.0).
     """
 
     xtol: float = 1e-8
@@ -84,7 +87,7 @@ class NewtonControl(NamedTuple):
     max_iter: int = 25
     max_halvings: int = 8
     refresh: float = 0.1
-    tangent_each_step: bool = False
+    tangent_each_step: bool = True
 
 
 DEFAULT_CONTROL = NewtonControl()

@@ -72,7 +72,8 @@ class ReducedModel:
 
     def _finish(self, out: dict, a: np.ndarray, wall: float) -> dict:
         Fb, S, S_vol = (np.asarray(x) for x in out["fields"][self.belly])
-        qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m, q) each
+        with np.errstate(invalid="ignore"):  # the steps after a failed one are inf
+            qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m, q) each
         res = {"times": self.times, "activation": a, "force": out["force"], "q": out["q"],
                "iterations": out["iterations"], "converged": out["converged"], "wall_s": wall}
         for name, (e, q, w) in self.sampler.roi_index.items():

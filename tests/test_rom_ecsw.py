@@ -37,12 +37,13 @@ def test_every_element_with_weight_one_is_the_unreduced_projection(stepped):
     u = red.reconstruct(q).ravel()
     dt, a = 0.1, 0.5
     f, K, _ = asm.residual_tangent(u, states[1], dt, a)
-    op = red.reduce().op
+    op = red.reduce(rate_lag=0.0, bucket=1).op  # the assembler's fibre rate, no padding
     rstates = tuple(states[1][g] for g in range(len(red.groups)))  # every element, group order
     R, Kr, _ = residual_tangent(op, jnp.asarray(q), rstates, dt, a)
     np.testing.assert_allclose(R, basis.T @ f[free], rtol=1e-10, atol=1e-10 * np.abs(f).max())
     np.testing.assert_allclose(Kr, basis.T @ (K @ basis), rtol=1e-9)
-    op2 = red.__class__(fom, basis, weights=np.eye(fom.mesh.t.shape[1])[0] + 1).reduce().op
+    op2 = red.__class__(fom, basis, weights=np.eye(fom.mesh.t.shape[1])[0] + 1).reduce(
+        rate_lag=0.0, bucket=1).op
     R2, _, _ = residual_tangent(op2, jnp.asarray(q), rstates, dt, a)
     assert np.max(np.abs(R2 - R)) > 1e-6 * np.abs(R).max()  # the weights do enter
 
