@@ -157,6 +157,18 @@ def quantity_summary(rows: Sequence[ErrorRow], set_name: str) -> dict[str, dict]
     return out
 
 
+def swappable(x: np.ndarray, dev: float) -> int:
+    """How many samples of ``x`` have another sample closer in value than ``dev``: the ranks
+    a perturbation of size ``dev`` can swap (many where the series has a plateau)."""
+    if x.size < 2:
+        return 0
+    gaps = np.diff(np.sort(x))
+    near = np.zeros(x.size, dtype=bool)
+    near[:-1] |= gaps < dev
+    near[1:] |= gaps < dev
+    return int(near.sum())
+
+
 def _fragility(approx: Result, ref: Result, roi: str, pair: str) -> str:
     """How flat each series of a pair is (FE, t > 0) and how large the ROM's deviation is
     against its range: Spearman ranks are fragile where the deviation is a fair part of it."""
@@ -169,10 +181,14 @@ def _fragility(approx: Result, ref: Result, roi: str, pair: str) -> str:
             notes.append(f"{q}: FE series constant")
             continue
         flat = span / mag if mag > 0 else 0.0
-        dev = float(np.max(np.abs(rom - fe))) / span
+        dev_abs = float(np.max(np.abs(rom - fe)))
+        close = swappable(fe, dev_abs)
         notes.append(f"{q}: FE range {_pct(flat)} of its mean magnitude"
                      f"{' (nearly flat)' if flat < FLAT_RTOL else ''}, ROM deviation "
-                     f"{_pct(dev)} of the range")
+                     f"{_pct(dev_abs / span)} of the range; {close} of {fe.size} FE samples "
+                     f"lie within that deviation of another"
+                     + (" (a plateau: ranks the ROM can reorder)"
+                        if close > 0.2 * fe.size else ""))
     return "; ".join(notes)
 
 

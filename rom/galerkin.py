@@ -77,9 +77,11 @@ class NewtonControl(NamedTuple):
     most ``max_halvings`` times (when it inverts an element or, in the damped attempt, does not
     lower the residual). The tangent of an earlier evaluation is reused (chord steps) while the
     residual falls by at least a factor ``refresh`` per evaluation; a slower fall recomputes it.
-    ``tangent_each_step``: a fresh tangent at each step's first evaluation (without it, the
-    last step's tangent: faster on the training profiles, but it failed to converge on the
-    cross-validation fold that holds out NL10_A1.0).
+    ``tangent_each_step``: a fresh tangent at each step's first evaluation instead of the last
+    step's (robust too, but about 1.5x slower on the default model). A chord step must lower
+    the residual: before that rule, chord steps that were accepted while raising it made
+    every fall-back fail at a step of NL5_A1.0 and of the cross-validation fold without
+    NL10_A1.0.
     """
 
     xtol: float = 1e-8
@@ -87,7 +89,7 @@ class NewtonControl(NamedTuple):
     max_iter: int = 25
     max_halvings: int = 8
     refresh: float = 0.1
-    tangent_each_step: bool = True
+    tangent_each_step: bool = False
 
 
 DEFAULT_CONTROL = NewtonControl()
@@ -180,9 +182,10 @@ def newton(op: ReducedOperator, guess, q_last, states, dt, a, K0, ctl: NewtonCon
 
         R, K_new, jmin = jax.lax.cond(fresh, with_tangent, without, None)
         rt, new_dq = jnp.linalg.norm(R), -jnp.linalg.solve(K_new, R)
+        # a chord step (old tangent) must lower |R|; one that does not is discarded and the
+        # tangent recomputed at the last accepted point (not blamed on the step)
         accept = (jnp.isfinite(rt) & jnp.all(jnp.isfinite(new_dq)) & (jmin > 0)
-                  & (rt < growth[attempt] * rn))
-        # an old tangent that steers badly is not blamed on the step: recompute, retry
+                  & (rt < jnp.where(fresh, growth[attempt], 1.0) * rn))
         stale = ~fresh & ~accept
         # (near convergence |R| stalls at round-off: that is not slow)
         tiny = jnp.linalg.norm(new_dq) <= 10 * (ctl.xtol * jnp.linalg.norm(trial) + ctl.xatol)

@@ -318,3 +318,12 @@ def test_rom_figures(fe, tmp_path):
     paths = rom_figures(fe, rom, cv, rows, tmp_path)
     assert [p.name for p in paths] == ["fig17.png", "fig17.pdf", "fig18.png", "fig18.pdf"]
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_swappable_counts_samples_a_deviation_can_reorder():
+    from analysis.rom_compare import swappable
+
+    ramp_then_plateau = np.concatenate([np.linspace(0, 1, 10), 1 + 1e-4 * np.arange(10)])
+    assert swappable(ramp_then_plateau, 1e-3) == 11  # the plateau and the ramp's last sample
+    assert swappable(np.linspace(0, 1, 20), 1e-3) == 0
+    assert swappable(np.array([1.0]), 1.0) == 0
