@@ -2,11 +2,22 @@
 
 Importing this package switches JAX to double precision: with a bulk modulus of 1e5 N/cm^2
 and stresses of order 1 N/cm^2, single precision cannot resolve the dilatation.
+
+It also sets ``EQX_ON_ERROR=nan`` (unless already set, and only if equinox is not yet
+imported): equinox's runtime checks inside diffrax otherwise embed a host callback whose
+identity changes with every process, so that the persistent compilation cache never hits for
+the reduced model (measured: a repeated ``pennate query`` compiled for 21 s every time; with
+it, the compiled solve loads from the cache in 4 s). Our solvers report failures through
+their results (``converged`` flags, diffrax ``RESULTS``), not through those checks.
 """
 
 import os
+import sys
 
-import jax
+if "equinox" not in sys.modules:
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

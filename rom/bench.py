@@ -24,14 +24,16 @@ from .io import load_reductor
 from .snapshots import HELD_OUT_PROFILE, fe_snapshots
 
 
-def random_profiles(n: int, times: np.ndarray, seed: int = 0, a_max: float = 1.0) -> np.ndarray:
-    """``n`` random activation histories (n, nt) in [0, a_max]: a smooth ramp
-    ``A0 (t/T)^k`` with random ``A0`` and exponent, the shapes of Table 4 and between."""
+def random_profiles(n: int, times: np.ndarray, seed: int = 0) -> np.ndarray:
+    """``n`` random activation histories (n, nt) of the Table-4 families and between them:
+    linear ``A0 t/T`` or non-linear ``A0 (1 - exp(-k t/T))`` with ``k`` uniform in [5, 10],
+    ``A0`` uniform in [0.1, 1] (inside the default training envelope)."""
     rng = np.random.default_rng(seed)
-    s = (times - times[0]) / (times[-1] - times[0])
-    A0 = rng.uniform(0.1, a_max, n)[:, None]
-    k = rng.uniform(1.0, 10.0, n)[:, None]
-    return A0 * s[None, :] ** k
+    s = ((times - times[0]) / (times[-1] - times[0]))[None, :]
+    A0 = rng.uniform(0.1, 1.0, n)[:, None]
+    k = rng.uniform(5.0, 10.0, n)[:, None]
+    linear = rng.random(n)[:, None] < 1 / 3
+    return A0 * np.where(linear, s, 1.0 - np.exp(-k * s))
 
 
 def _best(f, repeat: int) -> float:
@@ -59,9 +61,14 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
     model.solve(name)
     first = time.perf_counter() - t0
     rom_s = _best(lambda: model.solve(name), repeat)
-    rows = [("FE, one profile (serial)", fe_s, 1.0),
-            ("reduced, one profile (after compilation)", rom_s, fe_s / rom_s),
-            ("reduced, first call (compilation + solve)", first, fe_s / first)]
+    log(f"\n{'':<62} {'wall (s)':>10} {'FE / this':>10}")
+
+    def row(label, wall, ratio):
+        log(f"{label:<62} {wall:>10.3f} {ratio:>10.1f}")
+
+    row("FE, one profile (serial)", fe_s, 1.0)
+    row("reduced, one profile (after compilation)", rom_s, fe_s / rom_s)
+    row("reduced, first call (compilation + solve)", first, fe_s / first)
     res = {"profile": name, "fe_s": fe_s, "rom_s": rom_s, "compile_s": first - rom_s,
            "speedup": fe_s / rom_s}
     A = random_profiles(batch, model.times)
@@ -72,8 +79,8 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
         wall = time.perf_counter() - t0
         ok = int(sum(bool(o["converged"].all()) for o in outs))
         label = "one at a time" if bs is None else f"vmap chunks of {bs}"
-        rows.append((f"reduced, {batch} random profiles ({label}; {ok} converged)", wall,
-                     fe_s * batch / wall))
+        row(f"reduced, {batch} random profiles ({label}; {ok} converged)", wall,
+            fe_s * batch / wall)
         res[f"batch_s[{label}]"] = wall
     if cli:
         cmd = [sys.executable, "-m", "analysis.cli", "query", "--profile", name, "--out",
@@ -82,10 +89,7 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True)
         res["cli_s"] = time.perf_counter() - t0
-        rows.append(("CLI query, warm compilation cache (new process)", res["cli_s"],
-                     fe_s / res["cli_s"]))
-    log(f"\n{'':<62} {'wall (s)':>10} {'FE / this':>10}")
-    for label, wall, ratio in rows:
-        log(f"{label:<62} {wall:>10.3f} {ratio:>10.1f}")
+        row("CLI query, warm compilation cache (new process)", res["cli_s"],
+            fe_s / res["cli_s"])
     log("\ntargets: reduced >= 100x the FE per profile; 1,000 profiles < 10 s; CLI query < 3 s")
     return res

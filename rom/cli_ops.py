@@ -124,7 +124,7 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
     for w in envelope_warnings(profile, meta):
         warnings.warn(f"query outside the training envelope: {w}", stacklevel=2)
         log(f"warning: query outside the training envelope: {w}")
-    res = rom.solve(profile)
+    res = rom.solve_exported(profile)
     if not np.all(res["converged"]):
         k = int(np.argmin(res["converged"]))
         raise ValueError(f"the reduced model did not converge at step {k} "

@@ -147,6 +147,8 @@ solve = jax.jit(solve_history, static_argnames="ctl")
 
 
 def _solve_many(op, times, activations, ctl=DEFAULT_CONTROL, batch_size=None):
+    if batch_size is not None:
+        batch_size = min(int(batch_size), activations.shape[0])
     return jax.lax.map(lambda a: solve_history(op, times, a, ctl), activations,
                        batch_size=batch_size)
 

@@ -212,14 +212,17 @@ def newton(op: ReducedOperator, guess, q_last, states, dt, a, K0, ctl: NewtonCon
 
 def outputs(op: ReducedOperator, q, states, dt, a):
     """At a converged ``q``, one stress update of every evaluated element: the new states,
-    the force (N) and, per group, the RoI elements' (F-bar, S, S_vol) at the Gauss points."""
+    the force (N) and, per group, the RoI elements' (F-bar, S, S_vol) at the Gauss points
+    (``None`` for a group without RoI elements)."""
     new, fields, force = [], [], 0.0
     for mat, go, st in zip(op.materials, op.groups, states, strict=True):
         r, s, Fb, S, S_vol = jax.vmap(element_update, in_axes=_EL)(
             mat, element_u(go, q), go.dNdX, go.wdet, st, dt, a)
         force = force - op.thickness * jnp.sum(go.force * r.reshape(-1, 8))
         new.append(s)
-        fields.append((Fb[go.roi], S[go.roi], S_vol[go.roi]))
+        # (None for a group without RoI elements: no zero-size arrays, which lax.map's
+        # batching cannot reshape)
+        fields.append((Fb[go.roi], S[go.roi], S_vol[go.roi]) if go.roi.shape[0] else None)
     return tuple(new), force, tuple(fields)
 
 

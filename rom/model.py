@@ -54,6 +54,21 @@ class ReducedModel:
         wall = time.perf_counter() - t0
         return self._finish(out, a, wall)
 
+    def solve_exported(self, mu) -> dict:
+        """As :meth:`solve`, through the solve exported to the compilation cache folder
+        (:mod:`rom.aot`): a new process skips tracing it (what a CLI query wants). Falls
+        back to :meth:`solve` without a cache folder."""
+        from .aot import exported_solve
+
+        fn = exported_solve(self)
+        if fn is None:
+            return self.solve(mu)
+        a = activation_history(mu, self.times)
+        t0 = time.perf_counter()
+        out = fn(jnp.asarray(a))
+        out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
+        return self._finish(out, a, time.perf_counter() - t0)
+
     def solve_many(self, mus, batch_size: int | None = None) -> list[dict]:
         """Outputs of several profiles in one call: ``batch_size`` of them vmapped at a time
         (``None``: one after the other inside the call, fastest on a CPU)."""
@@ -65,7 +80,8 @@ class ReducedModel:
         wall = time.perf_counter() - t0
         res = []
         for i in range(len(mus)):
-            one = {k: (v[i] if k != "fields" else [tuple(f[i] for f in g) for g in v])
+            one = {k: (v[i] if k != "fields" else
+                       [None if g is None else tuple(f[i] for f in g) for g in v])
                    for k, v in out.items()}
             res.append(self._finish(one, A[i], wall / len(mus)))
         return res

@@ -17,5 +17,7 @@ def test_readme_has_examples():
 def test_readme_example_runs(code, tmp_path, monkeypatch):
     if "run_profile(model" in code and "out=" in code:
         pytest.skip("runs a full profile")
+    if "out/rom/rom.npz" in code:
+        pytest.skip("needs the reduced model of the main job")
     monkeypatch.chdir(tmp_path)
     exec(compile(code, str(README), "exec"), {})

@@ -77,3 +77,14 @@ def test_a_failed_step_is_reported_not_raised(full_rank):
     assert not out["converged"].all()
     k = int(np.argmin(out["converged"]))
     assert not out["converged"][k:].any()  # nothing after a failure counts as converged
+
+
+def test_batched_solve_in_vmap_chunks_equals_single_solves(full_rank):
+    _, _, red = full_rank
+    model = red.reduce()
+    names = ["NL10_A0.3", "L_A0.5", "NL5_A1.0"]
+    many = model.solve_many(names, batch_size=2)  # a chunk of 2 and a remainder of 1
+    for name, out in zip(names, many, strict=True):
+        one = model.solve(name)
+        np.testing.assert_allclose(out["force"], one["force"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(out["C_p"], one["C_p"], rtol=1e-7, atol=1e-10)
