@@ -35,7 +35,8 @@ def _bench(args) -> int:
         from fullfe.model import build_model
         from rom.bench import bench_rom
 
-        bench_rom(build_model(_config(args)), Path(args.out), batch=args.batch)
+        bench_rom(build_model(_config(args)), Path(args.out), batch=args.batch,
+                  batch_sizes=(None,) + ((args.vmap,) if args.vmap else ()))
         return 0
     raise SystemExit(f"unknown benchmark '{args.what}'")
 
@@ -171,6 +172,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "model under --out against the FE")
     b.add_argument("--out", default="out", help="rom: the output folder with OUT/rom/rom.npz")
     b.add_argument("--batch", type=int, default=1000, help="rom: random profiles in the batch")
+    b.add_argument("--vmap", type=int, default=None,
+                   help="rom: also time the batch vmapped in chunks of this size (slow on CPU)")
     b.add_argument("--config", default=None, help="rom: the configuration of the ROM")
     b.add_argument("--elements", type=int, default=2000, help="approximate number of elements")
     b.add_argument("--repeats", type=int, default=20, help="timing repeats")

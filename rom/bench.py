@@ -45,7 +45,7 @@ def _best(f, repeat: int) -> float:
     return best
 
 
-def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None, 8),
+def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,),
               repeat: int = 3, cli: bool = True, log=print) -> dict:
     """Measure and print; returns the numbers."""
     path = rom_path(out)
@@ -73,13 +73,12 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
            "speedup": fe_s / rom_s}
     A = random_profiles(batch, model.times)
     for bs in batch_sizes:
-        model.solve_many(A[:2], batch_size=bs)  # compile
-        t0 = time.perf_counter()
+        t0 = time.perf_counter()  # includes compiling for this batch shape (first row: ~15 s)
         outs = model.solve_many(A, batch_size=bs)
         wall = time.perf_counter() - t0
         ok = int(sum(bool(o["converged"].all()) for o in outs))
         label = "one at a time" if bs is None else f"vmap chunks of {bs}"
-        row(f"reduced, {batch} random profiles ({label}; {ok} converged)", wall,
+        row(f"reduced, {batch} random profiles ({label}; {ok} converged; incl. compile)", wall,
             fe_s * batch / wall)
         res[f"batch_s[{label}]"] = wall
     if cli:
