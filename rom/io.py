@@ -8,6 +8,7 @@ version, and whatever the caller records (training profiles, POD product, ECSW r
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +22,24 @@ from .reductor import GalerkinReductor
 FORMAT = "pennate-rom/1"
 
 
+def package_versions() -> dict[str, str]:
+    """Versions of the packages a reduced model's numbers depend on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in ("numpy", "scipy", "scikit-fem", "jax", "diffrax", "equinox", "scikit-learn"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "missing"
+    return out
+
+
 def save_reductor(path: str | Path, reductor: GalerkinReductor, **meta) -> Path:
     """Write ``reductor``'s basis and weights with metadata to ``path`` (.npz)."""
     path = Path(path)
     info = {"format": FORMAT, "config_hash": reductor.fom.hash, "version": __version__,
+            "packages": package_versions(),
             "n_modes": int(reductor.basis.shape[1]),
             "n_sampled": int(np.count_nonzero(reductor.weights)), **meta}
     with atomic_path(path) as tmp:
@@ -32,9 +47,22 @@ def save_reductor(path: str | Path, reductor: GalerkinReductor, **meta) -> Path:
     return path
 
 
+def _read(path: Path, arrays: bool):
+    """``(meta, basis, weights)`` (arrays ``None`` unless asked) or a clear error."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            meta = json.loads(str(f["meta"]))
+            basis, weights = (f["basis"], f["weights"]) if arrays else (None, None)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"'{path}' is not a readable reduced model file (corrupt or "
+                         f"truncated?): {err}") from err
+    if not isinstance(meta, dict):
+        raise ValueError(f"'{path}': its metadata is not a JSON object")
+    return meta, basis, weights
+
+
 def read_meta(path: str | Path) -> dict:
-    with np.load(Path(path)) as f:
-        return json.loads(str(f["meta"]))
+    return _read(Path(path), arrays=False)[0]
 
 
 def load_reductor(path: str | Path, fom: MuscleModel) -> GalerkinReductor:
@@ -42,9 +70,7 @@ def load_reductor(path: str | Path, fom: MuscleModel) -> GalerkinReductor:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"reduced model file '{path}' does not exist")
-    with np.load(path) as f:
-        meta = json.loads(str(f["meta"]))
-        basis, weights = f["basis"], f["weights"]
+    meta, basis, weights = _read(path, arrays=True)
     if meta.get("format") != FORMAT:
         raise ValueError(f"'{path}' is not a {FORMAT} file (format {meta.get('format')!r})")
     if meta["config_hash"] != fom.hash:

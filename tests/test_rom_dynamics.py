@@ -8,7 +8,7 @@ import pytest
 
 from fullfe.model import build_model
 from rom import galerkin
-from rom.dynamics import Y, rates
+from rom.dynamics import Y, rates, solve
 from rom.reductor import GalerkinReductor
 from rom.snapshots import fe_snapshots
 
@@ -52,7 +52,7 @@ def test_a_step_integrates_the_continuous_prony_form(full_rank):
     model = red.reduce(rate_lag=1e-3)
     op, ctl = model.op, galerkin.DEFAULT_CONTROL
     step = jax.jit(galerkin.step, static_argnames="ctl")
-    st, states, *_ = galerkin.start(op, 0.0, ctl)
+    st, states, *_ = jax.jit(galerkin.start, static_argnames="ctl")(op, 0.0, ctl)
     for k in range(3):  # build up a history
         st, states, *_ = step(op, st, states, 0.1, 0.1 * (k + 1), ctl)
     h = 1e-3
@@ -71,14 +71,18 @@ def test_a_step_integrates_the_continuous_prony_form(full_rank):
 
 
 def test_a_failed_step_is_reported_not_raised(full_rank):
+    """A NaN activation from step 4 on makes every Newton attempt fail there: the solve
+    returns, with that step and all later ones flagged not converged."""
     _, _, red = full_rank
-    model = red.reduce(control=galerkin.DEFAULT_CONTROL._replace(max_iter=1, max_halvings=0))
-    out = model.solve(PROFILE)
-    assert not out["converged"].all()
-    k = int(np.argmin(out["converged"]))
-    assert not out["converged"][k:].any()  # nothing after a failure counts as converged
+    model = red.reduce()
+    a = np.linspace(0.0, 0.3, model.times.size)
+    a[4:] = np.nan
+    out = solve(model.op, jnp.asarray(model.times), jnp.asarray(a), model.control)
+    ok = np.asarray(out["converged"])
+    assert ok[:4].all() and not ok[4:].any()
 
 
+@pytest.mark.slow
 def test_batched_solve_in_vmap_chunks_equals_single_solves(full_rank):
     _, _, red = full_rank
     model = red.reduce()

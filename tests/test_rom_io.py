@@ -53,3 +53,16 @@ def test_snapshots_load_back_from_a_full_model_run(coarse_cfg, tmp_path):
         np.testing.assert_allclose(disk.series[key], mem.series[key], rtol=1e-8, atol=1e-12)
     with pytest.raises(ValueError, match="snapshots.npz"):
         load_snapshots(tmp_path)
+
+
+def test_corrupt_or_truncated_file_is_a_clear_error(coarse_cfg, tmp_path):
+    fom = build_model(coarse_cfg)
+    basis = np.eye(int((~fom.problem.constrained()).sum()))[:, :3]
+    path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, basis), modes=3)
+    assert read_meta(path)["packages"]["jax"]
+    data = path.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    (tmp_path / "junk.npz").write_bytes(b"not a zip file at all")
+    for bad in ("cut.npz", "junk.npz"):
+        with pytest.raises(ValueError, match="corrupt or truncated"):
+            load_reductor(tmp_path / bad, fom)
