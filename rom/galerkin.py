@@ -1,4 +1,4 @@
-r"""The reduced (Galerkin, optionally hyper-reduced) operator and its jitted time stepping.
+r"""The reduced (Galerkin, optionally hyper-reduced) operator and one quasi-static step of it.
 
 With the displacement :math:`u = \Phi q` on the free dofs (zero on the supports), the reduced
 internal force and tangent are sums over a set of elements :math:`\mathcal E` with weights
@@ -13,11 +13,13 @@ internal force and tangent are sums over a set of elements :math:`\mathcal E` wi
 for their internal states and outputs (the support elements give the reaction force, the RoI
 elements the pressure and strains), as MODEL.md's notes ask.
 
-The time discretisation is the full model's: one Newton solve per step with the discrete Prony
-recursion (Eq. 13) and the backward-difference fibre rate, the first instant an infinitely
-slow (history-free, rate-free) equilibrium. So with all modes and all elements the reduced
-model reproduces the full one to the Newton tolerance. A whole history is one
-:func:`jax.lax.scan`; :func:`solve_batch` vmaps it over activation histories.
+Newton uses only the elements with a positive weight (they come first in each group); one
+stress update of every evaluated element per step (:func:`outputs`) advances the internal
+states and gives the outputs. :func:`start` and :func:`step` are one quasi-static step each:
+the first instant an infinitely slow (history-free, rate-free) equilibrium, then the full
+model's time discretisation (Eq. 13 for Prony; the fibre rate with the material's lag,
+which is the FE's backward difference when it is 0). :mod:`rom.dynamics` drives them
+through a history with diffrax.
 """
 
 from __future__ import annotations
