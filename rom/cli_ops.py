@@ -102,6 +102,23 @@ def train(fom: MuscleModel, out: Path, profiles=TRAINING_PROFILES, modes: int | 
     return path
 
 
+def require_converged(res: dict, name: str) -> dict:
+    """``res`` (a reduced solve) if every step converged, else a clear error naming the step."""
+    if not np.all(res["converged"]):
+        k = int(np.argmin(res["converged"]))
+        raise ValueError(f"the reduced model did not converge at step {k} "
+                         f"(t = {res['times'][k]:.3g} s) for {name}")
+    return res
+
+
+def write_timeseries(path: Path, res: dict) -> None:
+    """A reduced-model history in the FE's ``timeseries.csv`` columns (atomic)."""
+    rows = [[t, a, f] + [res[c][i] for c in TIMESERIES_COLUMNS[3:]]
+            for i, (t, a, f) in enumerate(zip(res["times"], res["activation"], res["force"],
+                                              strict=True))]
+    write_csv(path, TIMESERIES_COLUMNS, rows)
+
+
 def envelope_warnings(profile: Profile, meta: dict) -> list[str]:
     """The training-envelope bounds that ``profile`` exceeds."""
     env = meta.get("envelope", {})
@@ -124,16 +141,9 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
     for w in envelope_warnings(profile, meta):
         warnings.warn(f"query outside the training envelope: {w}", stacklevel=2)
         log(f"warning: query outside the training envelope: {w}")
-    res = rom.solve_exported(profile)
-    if not np.all(res["converged"]):
-        k = int(np.argmin(res["converged"]))
-        raise ValueError(f"the reduced model did not converge at step {k} "
-                         f"(t = {res['times'][k]:.3g} s) for {profile.name}")
+    res = require_converged(rom.solve_exported(profile), profile.name)
     folder = Path(out) / "query" / profile.name
-    rows = [[t, a, f] + [res[c][i] for c in TIMESERIES_COLUMNS[3:]]
-            for i, (t, a, f) in enumerate(zip(res["times"], res["activation"], res["force"],
-                                              strict=True))]
-    write_csv(folder / "timeseries.csv", TIMESERIES_COLUMNS, rows)
+    write_timeseries(folder / "timeseries.csv", res)
     log(f"{profile.name}: peak force {np.max(res['force']):.4g} N (reduced model, "
         f"{rom.n_modes} modes; {res['wall_s']:.2f} s including JIT compilation, cached on disk "
         f"for the next query)")

@@ -22,12 +22,18 @@ from pathlib import Path
 import numpy as np
 from sklearn.model_selection import LeaveOneOut
 
-from fullfe.io import read_columns, read_json, write_csv, write_json
+from fullfe.io import read_columns, read_json, write_json
 from fullfe.model import build_model
 from fullfe.profiles import PROFILE_NAMES
-from fullfe.run import TIMESERIES_COLUMNS
 
-from .cli_ops import fe_results, fit, rom_path, rom_settings
+from .cli_ops import (
+    fe_results,
+    fit,
+    require_converged,
+    rom_path,
+    rom_settings,
+    write_timeseries,
+)
 from .errors import TARGETS, output_errors, summary
 from .io import load_reductor, read_meta, save_reductor
 from .snapshots import HELD_OUT_PROFILE, fe_snapshots
@@ -50,10 +56,7 @@ def file_id(path: Path) -> str:
 def write_prediction(folder: Path, res: dict, meta: dict) -> None:
     """A reduced-model history as the FE writes one (``timeseries.csv``) plus ``meta.json``;
     the meta last, so a folder with a meta is complete."""
-    rows = [[t, a, f] + [res[c][i] for c in TIMESERIES_COLUMNS[3:]]
-            for i, (t, a, f) in enumerate(zip(res["times"], res["activation"], res["force"],
-                                              strict=True))]
-    write_csv(folder / "timeseries.csv", TIMESERIES_COLUMNS, rows)
+    write_timeseries(folder / "timeseries.csv", res)
     write_json(folder / "meta.json", meta)
 
 
@@ -63,11 +66,7 @@ def _up_to_date(folder: Path, key: str, value: str) -> bool:
 
 
 def _solve(model, name: str) -> dict:
-    res = model.solve(name)
-    if not np.all(res["converged"]):
-        k = int(np.argmin(res["converged"]))
-        raise RuntimeError(f"the reduced model did not converge for {name} at step {k}")
-    return res
+    return require_converged(model.solve(name), name)
 
 
 def _train(fom, snaps, settings, log):
