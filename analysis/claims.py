@@ -1,4 +1,5 @@
-"""The paper's five findings (MODEL.md, "claims to test"), each measured on a set of results.
+"""The paper's five findings (``fullfe/MODEL.md``, "The paper's findings"), each measured on
+a set of results.
 
 Each ``claim_N(results)`` returns a :class:`ClaimResult`: the claim, how it was measured, the
 numbers, the sub-checks, a verdict (``'holds'``, ``'partly'``, ``'does not hold'``) and why.
@@ -18,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from fullfe.history import LINE_NAMES, ROI_NAMES
 from fullfe.io import atomic_path
-from fullfe.outputs import ROIS
+from fullfe.profiles import TABLE4_A0, table4_name
 
 from .correlations import after_start, result_rows, spearman
-from .results import A0_LEVELS, FAMILIES, LINE_NAMES, Result, profile_name
+from .results import Result
 
 STRAINS = ("e1", "gmax", "evol")
 CLAIMS = {
@@ -34,8 +36,9 @@ CLAIMS = {
     3: "Under non-linear activation the pressure stabilises after t = 0.5 and relaxes; strains "
     "do not.",
     4: "r_s(force, strain) = +1 at every RoI for every profile (e1, gmax, evol).",
-    5: "r_s(force, p) is weaker, zero or negative at A, B, C for non-linear profiles at low A0, "
-    "strong at D, E; weaker everywhere as A0 -> 1; close to +1 for linear profiles.",
+    5: "r_s(force, p): at low A0 strong for the linear and k = 5 profiles; for k = 10 weak, "
+    "zero or negative at A, B, C and strong at D, E; for the non-linear profiles weaker "
+    "everywhere as A0 -> 1; close to +1 for the linear profiles.",
 }
 
 
@@ -82,7 +85,7 @@ def _make(number, measured, values, checks, details=None) -> ClaimResult:
 
 
 def _get(results: Mapping[str, Result], fam: str, A0: float) -> Result | None:
-    return results.get(profile_name(fam, A0))
+    return results.get(table4_name(fam, A0))
 
 
 def _at(res: Result, series: np.ndarray, time: float) -> float:
@@ -95,7 +98,7 @@ def claim_1(results: Mapping[str, Result], tol: float = 0.05) -> ClaimResult:
     smallest r_s(force, activation) (t > 0) over all profiles. Checks: the relative difference
     <= ``tol``; every r_s(force, activation) >= 0.99."""
     rel = {}
-    for A0 in A0_LEVELS:
+    for A0 in TABLE4_A0:
         lin = _get(results, "linear", A0)
         for fam in ("NL5", "NL10"):
             nl = _get(results, fam, A0)
@@ -142,7 +145,7 @@ def _line_stats(res: Result) -> dict[str, float]:
     for q in ("p", *STRAINS):
         pooled = np.concatenate([lines.at(ln, q, 1.0)[1] for ln in LINE_NAMES])
         out[f"spread_lines_{q}"] = _spread(pooled)
-        out[f"spread_rois_{q}"] = _spread([_at(res, res.roi[(r, q)], 1.0) for r in ROIS])
+        out[f"spread_rois_{q}"] = _spread([_at(res, res.series(q, r), 1.0) for r in ROI_NAMES])
     return out
 
 
@@ -200,10 +203,10 @@ def claim_3(results: Mapping[str, Result], stable: float = 0.05) -> ClaimResult:
     for res in results.values():
         if res.family not in ("NL5", "NL10"):
             continue
-        for roi in ROIS:
-            dp.append(_rel_change(res, res.roi[(roi, "p")]))
+        for roi in ROI_NAMES:
+            dp.append(_rel_change(res, res.series("p", roi)))
             for q in STRAINS:
-                ds[q].append(_rel_change(res, res.roi[(roi, q)]))
+                ds[q].append(_rel_change(res, res.series(q, roi)))
             per[f"{res.name}_{roi}"] = dp[-1]
     if not dp:
         raise ValueError("claim 3 needs at least one non-linear profile (NL5_*, NL10_*)")
@@ -289,54 +292,66 @@ def _mean_rs(rs, names, rois) -> float:
     return -math.inf if v.size == 0 or np.isnan(v).any() else float(v.mean())
 
 
+LOW_A0 = (0.1, 0.3)
+
+
+def _present(results, family: str, levels) -> list[str]:
+    return [n for a in levels if (n := table4_name(family, a)) in results]
+
+
+def _weakens(rs, results, family: str, strong: float) -> tuple[float, float]:
+    """(Spearman of (A0, the family's mean r_s at D, E), the family's mean r_s over all
+    RoIs at A0 = 1): how r_s(force, p) changes as A0 -> 1."""
+    levels = [a for a in TABLE4_A0 if table4_name(family, a) in results]
+    de = [_mean_rs(rs, [table4_name(family, a)], "DE") for a in levels]
+    trend = spearman(np.array(levels), np.nan_to_num(de, neginf=-2.0))[0]
+    at_max = _mean_rs(rs, _present(results, family, (1.0,)), ROI_NAMES)
+    return (math.nan if trend is None else trend), at_max
+
+
 def claim_5(
     results: Mapping[str, Result], weak: float = 0.3, strong: float = 0.8, linear_close: float = 0.9
 ) -> ClaimResult:
-    """r_s(force, p) over t > 0. Low A0 = {0.1, 0.3}. Checks: (a) NL, low A0: mean over A, B, C
-    <= ``weak`` for each profile; (b) NL, low A0: mean over D, E >= ``strong`` for each; (c)
-    weaker as A0 -> 1: Spearman of (A0, mean r_s of the NL profiles at D, E) <= -0.5 and, at
-    A0 = 1, the NL mean over all RoIs < ``strong``; (d) linear: every r_s >= ``linear_close``."""
+    """r_s(force, p) over t > 0, the k = 5 and k = 10 families scored apart (the paper's
+    conclusions: pressure correlates well at low A0 for the linear and k = 5 profiles, weakly
+    for k = 10, whose initial activation rate is higher). Low A0 = {0.1, 0.3}. Checks: (a)
+    NL10, low A0: mean r_s over A, B, C <= ``weak`` for each profile; (b) NL10, low A0: mean
+    over D, E >= ``strong``; (c) NL5, low A0: mean over all RoIs >= ``strong``; (d) NL5 and
+    (e) NL10 weaker as A0 -> 1: Spearman of (A0, the family's mean r_s at D, E) <= -0.5 and,
+    at A0 = 1, its mean over all RoIs < ``strong``; (f) linear: every r_s >=
+    ``linear_close``."""
     rs = _rs_table(results)
-    nl_low = [
-        n for f in ("NL5", "NL10") for a in (0.1, 0.3) if (n := profile_name(f, a)) in results
-    ]
-    abc = {n: _mean_rs(rs, [n], "ABC") for n in nl_low}
-    de = {n: _mean_rs(rs, [n], "DE") for n in nl_low}
-    levels = [a for a in A0_LEVELS if any(profile_name(f, a) in results for f in ("NL5", "NL10"))]
-    de_by_a0 = [
-        _mean_rs(rs, [n for f in ("NL5", "NL10") if (n := profile_name(f, a)) in results], "DE")
-        for a in levels
-    ]
-    trend = spearman(np.array(levels), np.nan_to_num(de_by_a0, neginf=-2.0))[0]
-    trend = math.nan if trend is None else trend  # fewer than 3 levels, or no change at all
-    nl_max = [n for f in ("NL5", "NL10") if (n := profile_name(f, 1.0)) in results]
-    at_max = _mean_rs(rs, nl_max, ROIS) if nl_max else math.nan
+    nl10, nl5 = _present(results, "NL10", LOW_A0), _present(results, "NL5", LOW_A0)
+    abc = {n: _mean_rs(rs, [n], "ABC") for n in nl10}
+    de = {n: _mean_rs(rs, [n], "DE") for n in nl10}
+    nl5_all = {n: _mean_rs(rs, [n], ROI_NAMES) for n in nl5}
+    trends = {fam: _weakens(rs, results, fam, strong) for fam in ("NL5", "NL10")}
     lin = [n for n in results if results[n].family == "linear"]
-    lin_min = min((_mean_rs(rs, [n], r) for n in lin for r in ROIS), default=math.nan)
-    max_abc = max(abc.values(), default=math.nan)
-    min_de = min(de.values(), default=math.nan)
+    lin_min = min((_mean_rs(rs, [n], r) for n in lin for r in ROI_NAMES), default=math.nan)
+    max_abc, min_de = max(abc.values(), default=math.nan), min(de.values(), default=math.nan)
+    min_nl5 = min(nl5_all.values(), default=math.nan)
     checks = {
-        f"(a) NL low A0: largest mean r_s at A,B,C = {max_abc:.2f} <= {weak}": bool(
-            max_abc <= weak
-        ),
-        f"(b) NL low A0: smallest mean r_s at D,E = {min_de:.2f} >= {strong}": bool(
-            min_de >= strong
-        ),
-        f"(c) weaker as A0 -> 1: trend of NL D,E r_s with A0 = {trend:.2f} <= -0.5 and NL mean "
-        f"at A0 = 1 = {at_max:.2f} < {strong}": bool(trend <= -0.5 and at_max < strong),
-        f"(d) linear: smallest r_s = {lin_min:.2f} >= {linear_close}": bool(
-            lin_min >= linear_close
-        ),
+        f"(a) NL10 low A0: largest mean r_s at A,B,C = {max_abc:.2f} <= {weak}": bool(
+            max_abc <= weak),
+        f"(b) NL10 low A0: smallest mean r_s at D,E = {min_de:.2f} >= {strong}": bool(
+            min_de >= strong),
+        f"(c) NL5 low A0: smallest mean r_s over A-E = {min_nl5:.2f} >= {strong}": bool(
+            min_nl5 >= strong),
     }
-    values = {
-        "nl_low_max_mean_abc": max_abc,
-        "nl_low_min_mean_de": min_de,
-        "trend_de_a0": trend,
-        "nl_a0_1_mean": at_max,
-        "linear_min": lin_min,
-    }
-    details = {"abc": abc, "de": de, "de_by_a0": dict(zip(map(str, levels), de_by_a0, strict=True))}
-    return _make(5, "r_s(force, p) by RoI group, family and A0", values, checks, details)
+    for key, fam in (("d", "NL5"), ("e", "NL10")):
+        trend, at_max = trends[fam]
+        checks[f"({key}) {fam} weaker as A0 -> 1: trend of D,E r_s with A0 = {trend:.2f} <= "
+               f"-0.5 and mean at A0 = 1 = {at_max:.2f} < {strong}"] = bool(
+            trend <= -0.5 and at_max < strong)
+    checks[f"(f) linear: smallest r_s = {lin_min:.2f} >= {linear_close}"] = bool(
+        lin_min >= linear_close)
+    values = {"nl10_low_max_mean_abc": max_abc, "nl10_low_min_mean_de": min_de,
+              "nl5_low_min_mean": min_nl5, "trend_de_a0_nl5": trends["NL5"][0],
+              "trend_de_a0_nl10": trends["NL10"][0], "nl5_a0_1_mean": trends["NL5"][1],
+              "nl10_a0_1_mean": trends["NL10"][1], "linear_min": lin_min}
+    details = {"nl10_abc": abc, "nl10_de": de, "nl5_all": nl5_all}
+    return _make(5, "r_s(force, p) by RoI group, family (k = 5 and k = 10 apart) and A0",
+                 values, checks, details)
 
 
 def all_claims(results: Mapping[str, Result]) -> list[ClaimResult]:
@@ -367,7 +382,6 @@ def _finite(o):
 __all__ = [
     "CLAIMS",
     "ClaimResult",
-    "FAMILIES",
     "all_claims",
     "claim_1",
     "claim_2",

@@ -7,14 +7,15 @@ so that every package's commands can be wired here without ``fullfe`` importing 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
-
-from fullfe import __version__
 
 
 def _version(args) -> int:
     import jax
     import skfem
+
+    from fullfe import __version__
 
     print(f"pennate {__version__} (jax {jax.__version__}, scikit-fem {skfem.__version__})")
     return 0
@@ -83,14 +84,18 @@ def _report(args) -> int:
 
 def _rom_train(args) -> int:
     from fullfe.model import build_model
-    from rom.cli_ops import rom_settings, train
+    from rom.settings import RomSettings
+    from rom.train import train
 
     cfg = _config(args)
-    rs = rom_settings(cfg)
-    profiles = args.train.split(",") if args.train else list(rs["training"])
-    modes = int(rs["modes"]) if args.modes is None and args.tol is None else args.modes
-    train(build_model(cfg), args.from_, profiles, modes=modes, tol=args.tol,
-          ecsw_rtol=float(rs["ecsw_rtol"]), normalize=bool(rs["normalize"]))
+    settings = RomSettings.from_config(cfg)
+    if args.train:
+        settings = settings.replace(training=tuple(args.train.split(",")))
+    if args.modes is not None:
+        settings = settings.replace(modes=args.modes)
+    if args.tol is not None:  # as many modes as the tolerance keeps
+        settings = settings.replace(modes=None, pod_rtol=args.tol)
+    train(build_model(cfg), args.from_, settings)
     return 0
 
 
@@ -98,7 +103,8 @@ def _query(args) -> int:
     from pathlib import Path
 
     from fullfe.model import build_model
-    from rom.cli_ops import query, rom_path
+    from rom.query import query
+    from rom.train import rom_path
 
     spec = args.csv or args.profile
     if not spec:
@@ -107,8 +113,9 @@ def _query(args) -> int:
     if not rom_file.is_file():
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate rom train --from "
                          f"{args.out}` first, or pass --rom FILE")
-    query(build_model(_config(args)), spec, rom_file, Path(args.out), plot=args.plot,
-          verify=args.verify)
+    res = query(build_model(_config(args)), spec, rom_file, Path(args.out), plot=args.plot,
+                verify=args.verify)
+    print("\n".join(res.lines()))
     return 0
 
 
@@ -126,14 +133,16 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--config", default=None, help="a TOML file overriding the default model")
     f.add_argument("--out", default="out", help="output folder (default: out)")
     f.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
-    f.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
+    f.add_argument("--jobs", type=int, default=None,
+                   help="processes (default: the CPUs this process may use)")
     f.set_defaults(func=_fe)
     r = sub.add_parser("reproduce", help="the main job: FE sweep, correlations, figures, report")
     r.add_argument("--out", default="out", help="output folder (default: out)")
     r.add_argument("--config", default=None, help="a TOML file overriding the default model")
     r.add_argument("--profiles", default="all", help="profiles (default: all fifteen)")
     r.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
-    r.add_argument("--jobs", type=int, default=None, help="processes (default: all cores)")
+    r.add_argument("--jobs", type=int, default=None,
+                   help="processes (default: the CPUs this process may use)")
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
     r.add_argument("--no-rom", action="store_true", help="skip the reduced model")
     r.add_argument("--no-cv", action="store_true", help="skip the ROM's cross-validation")
@@ -177,22 +186,35 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--config", default=None, help="rom: the configuration of the ROM")
     b.add_argument("--elements", type=int, default=2000, help="approximate number of elements")
     b.add_argument("--repeats", type=int, default=20, help="timing repeats")
-    b.add_argument("--jobs", type=int, default=None, help="fe: processes (default: cores)")
+    b.add_argument("--jobs", type=int, default=None,
+                   help="fe: processes (default: the CPUs this process may use)")
     b.add_argument("--profiles", default="all", help="fe: profiles (default: all)")
     b.add_argument("--steps", type=int, default=None, help="fe: time steps (default: config)")
     b.set_defaults(func=_bench)
     return p
 
 
+def setup_logging() -> None:
+    """Messages (progress, notes, warnings) to stderr, plain; results go to stdout."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(logging.INFO)
+    for noisy in ("jax", "absl", "matplotlib", "skfem"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
-    from fullfe import enable_compilation_cache
-
-    enable_compilation_cache()
+    args = parser.parse_args(argv)  # --help answers here, before anything heavy is imported
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    setup_logging()
+    from fullfe import enable_compilation_cache
+
+    enable_compilation_cache()
     try:
         return int(args.func(args) or 0)
     except ValueError as err:  # bad input: a clear message, no traceback

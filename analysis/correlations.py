@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import spearmanr
 
+from fullfe.history import ROI_NAMES
 from fullfe.io import atomic_path
-from fullfe.outputs import ROIS
 
 from .results import Result
 
@@ -86,7 +86,7 @@ def after_start(t: np.ndarray) -> np.ndarray:
     return np.asarray(t) > 0.0
 
 
-def result_rows(result: Result, rois: Iterable[str] = ROIS) -> list[CorrelationRow]:
+def result_rows(result: Result, rois: Iterable[str] = ROI_NAMES) -> list[CorrelationRow]:
     """The ten pairs' r_s at each RoI of one profile, over its samples with t > 0."""
     keep = after_start(result.t)
     rows = []

@@ -18,13 +18,12 @@ from matplotlib.collections import PolyCollection
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
-from fullfe.outputs import LINE_ENDS, ROI_RADIUS, ROIS
-from fullfe.profiles import get_profile
+from fullfe.profiles import TABLE4_A0, TABLE4_FAMILIES, get_profile, table4_name
 
 from .figures_lines import LINE_FIGURES, line_figure
 from .figures_pairs import PAIR_FIGURES, pairs_figure
-from .results import FAMILIES, Result, profile_name
-from .style import A0_LEVELS, FAMILY_LABEL, LABELS, ROI_COLOUR, new_figure, profile_colour, save
+from .results import Result
+from .style import FAMILY_LABEL, LABELS, ROI_COLOUR, new_figure, profile_colour, save
 
 DOMAIN_COLOUR = {"belly": "#f4b6b6", "aponeurosis": "#9ecae1", "tendon": "#c7c7c7"}
 LINE_COLOUR = {"L1": "k", "L2": "dimgray", "L_long": "tab:blue", "L_short": "tab:green"}
@@ -42,8 +41,8 @@ def _draw_mesh(ax, model) -> None:
         ax.plot(xy[0], xy[1], ls="-.", lw=0.7, color="firebrick")
 
 
-def _draw_rois_and_lines(ax, geo) -> None:
-    for name, (a, b) in LINE_ENDS.items():
+def _draw_rois_and_lines(ax, geo, sites) -> None:
+    for name, (a, b) in sites.lines.items():
         xy = geo.belly_point([a[0], b[0]], [a[1], b[1]])
         ax.plot(xy[0], xy[1], color=LINE_COLOUR[name], lw=1.6)
         ax.annotate(
@@ -54,9 +53,9 @@ def _draw_rois_and_lines(ax, geo) -> None:
             color=LINE_COLOUR[name],
             fontsize=8,
         )
-    for name, (s, u) in ROIS.items():
+    for name, (s, u) in sites.rois.items():
         c = geo.belly_point(s, u)
-        ax.add_patch(Circle(tuple(c), ROI_RADIUS, fill=False, lw=1.4, color=ROI_COLOUR[name]))
+        ax.add_patch(Circle(tuple(c), sites.radius, fill=False, lw=1.4, color=ROI_COLOUR[name]))
         ax.annotate(
             name,
             tuple(c),
@@ -68,12 +67,12 @@ def _draw_rois_and_lines(ax, geo) -> None:
         )
 
 
-def _mesh_legend(ax) -> None:
+def _mesh_legend(ax, radius: float) -> None:
     handles = [Patch(facecolor=c, edgecolor="0.45", label=n) for n, c in DOMAIN_COLOUR.items()]
     handles += [
         Line2D([], [], ls="-.", color="firebrick", label="fibre direction"),
         Line2D(
-            [], [], marker="o", ls="", mfc="none", color="k", label=f"RoI (radius {ROI_RADIUS} cm)"
+            [], [], marker="o", ls="", mfc="none", color="k", label=f"RoI (radius {radius:g} cm)"
         ),
         Line2D([], [], marker="^", ls="", color="k", label="fixed support"),
     ]
@@ -87,7 +86,7 @@ def fig1_model(model, duration: float = 1.0):
     axd = fig.subplot_mosaic([["a", "c"], ["a", "d"], ["a", "e"]], width_ratios=[0.8, 1])
     ax, geo = axd["a"], model.geometry
     _draw_mesh(ax, model)
-    _draw_rois_and_lines(ax, geo)
+    _draw_rois_and_lines(ax, geo, model.sites)
     p = np.asarray(model.mesh.p)
     for y in (p[1].min(), p[1].max()):  # the fixed supports
         x = p[0][np.isclose(p[1], y)]
@@ -97,12 +96,12 @@ def fig1_model(model, duration: float = 1.0):
     ax.set_xlabel("x (cm)")
     ax.set_ylabel("y (cm), line of action")
     ax.set_title(f"(a) muscle-tendon model, pennation {geo.theta_deg:g}°, plane strain")
-    _mesh_legend(ax)
+    _mesh_legend(ax, model.sites.radius)
     t = np.linspace(0.0, duration, 201)
-    for key, fam in zip("cde", FAMILIES, strict=True):
+    for key, fam in zip("cde", TABLE4_FAMILIES, strict=True):
         axp = axd[key]
-        for A0 in A0_LEVELS:
-            prof = get_profile(profile_name(fam, A0), duration)
+        for A0 in TABLE4_A0:
+            prof = get_profile(table4_name(fam, A0), duration)
             axp.plot(t, prof(t), color=profile_colour(fam, A0), label=f"A0 = {A0:g}")
         axp.set_title(f"({key}) activation profiles, {FAMILY_LABEL[fam]}", fontsize=10)
         axp.set_xlabel(LABELS["t"])
@@ -159,9 +158,9 @@ def fig3_force(results: Mapping[str, Result]):
     curve per A0."""
     fig = new_figure(13, 4)
     axes = fig.subplots(1, 3, sharey=True)
-    for ax, fam, key in zip(axes, FAMILIES, "abc", strict=True):
-        for A0 in A0_LEVELS:
-            res = results.get(profile_name(fam, A0))
+    for ax, fam, key in zip(axes, TABLE4_FAMILIES, "abc", strict=True):
+        for A0 in TABLE4_A0:
+            res = results.get(table4_name(fam, A0))
             if res is not None:
                 ax.plot(
                     res.t,
@@ -181,18 +180,25 @@ def fig3_force(results: Mapping[str, Result]):
 
 
 def all_figures(results: Mapping[str, Result], model, outdir: Path) -> list[Path]:
-    """Make every figure and save it as ``outdir/fig<N>.png`` and ``.pdf``."""
+    """Make every figure and save it as ``outdir/fig<N>.png`` and ``.pdf`` (with progress)."""
+    from fullfe.progress import Progress
+
+    from .figures_summary import summary_figure
+
     outdir = Path(outdir)
     made = [
-        (1, fig1_model(model, float(model.cfg["time"]["duration"]))),
-        (2, fig2_fibre(model.cfg)),
-        (3, fig3_force(results)),
+        (0, lambda: summary_figure(results)),
+        (1, lambda: fig1_model(model, float(model.cfg["time"]["duration"]))),
+        (2, lambda: fig2_fibre(model.cfg)),
+        (3, lambda: fig3_force(results)),
     ]
     for number, (q, levels) in LINE_FIGURES.items():
-        made.append((number, line_figure(results, q, levels, number)))
+        made.append((number, lambda q=q, lv=levels, n=number: line_figure(results, q, lv, n)))
     for number, A0 in PAIR_FIGURES.items():
-        made.append((number, pairs_figure(results, A0, number)))
+        made.append((number, lambda a=A0, n=number: pairs_figure(results, a, n)))
     paths = []
-    for number, fig in made:
-        paths += save(fig, outdir / f"fig{number:02d}")
+    with Progress(len(made), "figures") as bar:
+        for number, make in made:
+            paths += save(make(), outdir / f"fig{number:02d}")
+            bar.advance(f"fig{number:02d}")
     return paths

@@ -7,7 +7,9 @@ from collections.abc import Mapping, Sequence
 
 from matplotlib.lines import Line2D
 
-from .results import FAMILIES, Result, profile_name
+from fullfe.profiles import TABLE4_FAMILIES, table4_name
+
+from .results import Result
 from .style import FAMILY_COLOUR, FAMILY_LABEL, LABELS, TIME_STYLE, new_figure
 
 LINE_ORDER = ("L_long", "L_short", "L1", "L2")
@@ -42,8 +44,8 @@ def _panel(
 ) -> list[float]:
     """Curves of one line and level; returns the output times actually drawn."""
     drawn = []
-    for fam in FAMILIES:
-        res = results.get(profile_name(fam, A0))
+    for fam in TABLE4_FAMILIES:
+        res = results.get(table4_name(fam, A0))
         if res is None:
             continue
         for time in times:
@@ -60,7 +62,8 @@ def _panel(
 
 
 def _legend_handles(times, drawn) -> list[Line2D]:
-    handles = [Line2D([], [], color=FAMILY_COLOUR[f], label=FAMILY_LABEL[f]) for f in FAMILIES]
+    handles = [Line2D([], [], color=FAMILY_COLOUR[f], label=FAMILY_LABEL[f])
+               for f in TABLE4_FAMILIES]
     for time in times:
         near = [d for d in drawn if abs(d - time) == min(abs(x - time) for x in drawn)]
         note = f" (nearest output {near[0]:.3g} s)" if near and abs(near[0] - time) > 1e-9 else ""

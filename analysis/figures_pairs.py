@@ -9,10 +9,11 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from fullfe.outputs import ROIS
+from fullfe.history import ROI_NAMES
+from fullfe.profiles import TABLE4_FAMILIES, table4_name
 
 from .correlations import PAIRS, SAMPLES, pair_name, result_rows
-from .results import FAMILIES, Result, profile_name
+from .results import Result
 from .style import FAMILY_COLOUR, FAMILY_LABEL, LABELS, SYMBOL
 
 PAIR_FIGURES: dict[int, float] = {8: 0.1, 9: 0.5, 10: 1.0, 15: 0.3, 16: 0.7}
@@ -22,7 +23,7 @@ SHORT = {"linear": "L", "NL5": "NL5", "NL10": "NL10"}
 def _evolutions(fig, present: dict[str, Result]) -> None:
     grid = fig.add_gridspec(
         len(PAIRS),
-        len(ROIS),
+        len(ROI_NAMES),
         left=0.06,
         right=0.99,
         top=0.945,
@@ -31,7 +32,7 @@ def _evolutions(fig, present: dict[str, Result]) -> None:
         wspace=0.38,
     )
     for i, (x, y) in enumerate(PAIRS):
-        for j, roi in enumerate(ROIS):
+        for j, roi in enumerate(ROI_NAMES):
             ax = fig.add_subplot(grid[i, j])
             for fam, res in present.items():
                 ax.plot(
@@ -69,7 +70,7 @@ def _evolutions(fig, present: dict[str, Result]) -> None:
 
 def rs_matrix(present: dict[str, Result]) -> tuple[np.ndarray, list[str]]:
     """r_s (NaN where undefined) for rows = pairs, columns = (RoI, family); column labels."""
-    cols = [(roi, fam) for roi in ROIS for fam in present]
+    cols = [(roi, fam) for roi in ROI_NAMES for fam in present]
     table = {}
     for fam, res in present.items():
         for row in result_rows(res):
@@ -102,7 +103,7 @@ def _heatmap(fig, present: dict[str, Result]) -> None:
     ax.set_xticks(range(len(labels)), labels, fontsize=8)
     ax.set_yticks(range(len(PAIRS)), [f"{SYMBOL[x]} ~ {SYMBOL[y]}" for x, y in PAIRS], fontsize=8)
     n_fam = max(len(present), 1)
-    for k in range(1, len(ROIS)):
+    for k in range(1, len(ROI_NAMES)):
         ax.axvline(k * n_fam - 0.5, color="k", lw=1.2)
     ax.set_xlabel("RoI and activation family")
     ax.set_ylabel("pair of quantities")
@@ -118,7 +119,8 @@ def pairs_figure(results: Mapping[str, Result], A0: float, number: int | None = 
     """Pair evolutions (a) and r_s (b) at RoIs A-E for the three families at level ``A0``.
 
     Laid out by hand (no constrained layout): 50 panels would make that solver slow."""
-    present = {fam: results[n] for fam in FAMILIES if (n := profile_name(fam, A0)) in results}
+    present = {fam: results[n] for fam in TABLE4_FAMILIES
+               if (n := table4_name(fam, A0)) in results}
     fig = Figure(figsize=(15, 28))
     _evolutions(fig, present)
     _heatmap(fig, present)

@@ -15,12 +15,12 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from fullfe.profiles import PROFILE_NAMES
+from fullfe.profiles import PROFILE_NAMES, TABLE4_A0, TABLE4_FAMILIES, table4_name
 from rom.errors import TARGETS
 
-from .results import FAMILIES, Result, profile_name
+from .results import Result
 from .rom_compare import ErrorRow
-from .style import A0_LEVELS, FAMILY_LABEL, LABELS, SYMBOL, new_figure, profile_colour, save
+from .style import FAMILY_LABEL, LABELS, SYMBOL, new_figure, profile_colour, save
 
 SET_STYLE = {"rom": {"marker": "o", "color": "tab:blue", "ls": "--", "label": "reduced model"},
              "cv": {"marker": "s", "color": "tab:red", "ls": ":",
@@ -53,10 +53,10 @@ def fig17_rom_force(fe: Mapping[str, Result], rom: Mapping[str, Result],
     fig = new_figure(13, 6.5)
     axes = fig.subplots(2, 3, sharex=True, sharey="row")
     approx = {"rom": rom} if cv is None else {"rom": rom, "cv": cv}
-    for j, fam in enumerate(FAMILIES):
+    for j, fam in enumerate(TABLE4_FAMILIES):
         top, bottom = axes[0, j], axes[1, j]
-        for A0 in A0_LEVELS:
-            res = fe.get(profile_name(fam, A0))
+        for A0 in TABLE4_A0:
+            res = fe.get(table4_name(fam, A0))
             if res is not None:
                 colour = profile_colour(fam, A0)
                 _force_panel(top, res, rom.get(res.name), colour)

@@ -1,15 +1,16 @@
 """The readable report: ``OUT/report/report.md`` and a self-contained ``OUT/report/index.html``
 (figures embedded), built from the FE results, their correlations, the claims and the figures.
 
-Sections: 1. the model and its parameters ([choice]s flagged, read from the shipped TOML's
-comments, so the report cannot drift from the configuration); 2. the paper's findings tested;
-3. correlations and figures; 4. the reduced model against the FE (when a ROM exists).
+It opens with a one-screen summary (the findings and their verdicts, the headline figure, the
+reduced model's accuracy and speed); then 1. the runs; 2. the paper's findings tested; 3.
+correlations and figures; 4. the reduced model against the FE (when a ROM exists); and an
+appendix with every parameter ([choice]s flagged, read from the shipped TOML's comments, so
+the report cannot drift from the configuration). The HTML is rendered by markdown-it-py.
 """
 
 from __future__ import annotations
 
 import base64
-import html
 import re
 from importlib import resources
 from pathlib import Path
@@ -17,6 +18,7 @@ from pathlib import Path
 from fullfe import __version__
 from fullfe.config import config_hash
 from fullfe.io import atomic_path
+from rom.errors import TARGETS
 
 from .correlations import CorrelationRow
 from .rom_compare import SETS, SPEARMAN_TOL, ErrorRow, RomReport, agreement, quantity_summary
@@ -97,7 +99,8 @@ def _rom_model_rows(rep: RomReport) -> list[str]:
             ("held-out profiles", ", ".join(held) or "none"),
             ("POD modes", modes), ("sampled elements (ECSW, positive weight)", sampled),
             ("ECSW training residual", "—" if residual is None else
-             f"{residual:.2e} (tolerance {_number(m.get('ecsw_rtol'), '.0e')})"),
+             f"{residual:.2e} (tolerance "
+             f"{_number((m.get('settings') or {}).get('ecsw_rtol'), '.0e')})"),
             ("singular-value decay", decay),
             ("configuration", f"{hash_} ({same})" if hash_ != "—" else "—"),
             ("training envelope", ", ".join(f"{k} ≤ {v:.3g}" for k, v in env.items()) or "—")]
@@ -229,25 +232,71 @@ def rom_section(rep: RomReport) -> list[str]:
     return md
 
 
-def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
-                   corr: list[CorrelationRow], figures: list[Path],
-                   rom: RomReport | None = None) -> str:
-    """The report's Markdown; ``rom`` (section 4) None when no reduced model was trained."""
-    md = [f"# pennate report (version {__version__}, configuration {config_hash(cfg)})", "",
-          "## 1. The model and its parameters", "",
-          "Every constant of this run; **[choice]** marks what the paper leaves out.", "",
+def _summary_rows(claims: list[dict], rom: RomReport | None, figures: list[Path]) -> list[str]:
+    """The one-screen summary: the findings and their verdicts, the headline figure, the
+    reduced model's accuracy and speed."""
+    md = ["## Summary", "", "| # | the paper's finding | verdict on these results |",
+          "|---|---|---|"]
+    for c in claims:
+        md.append(f"| {c['number']} | {_cell(c['claim'])} | **{c['verdict']}** |")
+    md += ["", "Each verdict's numbers: section 2.", ""]
+    head = [f for f in figures if f.stem == "fig00"]
+    if head:
+        md += [f"![{head[0].stem}]({head[0].name})", ""]
+    if rom is not None and rom.errors:
+        md += _rom_headline(rom)
+    return md
+
+
+def _rom_headline(rom: RomReport) -> list[str]:
+    out = ["| reduced model | " + " | ".join(TARGETS) + " | within targets |",
+           "|---|" + "---|" * (len(TARGETS) + 1)]
+    for set_name in SETS:
+        summ = quantity_summary(rom.errors, set_name)
+        if not summ:
+            continue
+        within = min(v["within"] for v in summ.values())
+        n = max(v["n"] for v in summ.values())
+        out.append(f"| {SETS[set_name]}, worst | "
+                   + " | ".join(f"{summ[q]['max']:.2%}" for q in TARGETS if q in summ)
+                   + f" | {within} of {n} profiles |")
+    out.append("| target | " + " | ".join(f"{t:.0%}" for t in TARGETS.values()) + " | |")
+    speed = (rom.speed or {}).get("speedup")
+    line = "" if not isinstance(speed, int | float) else (
+        f"Online it answers one profile {speed:,.0f}× faster than the FE (section 4.5). ")
+    return [*out, "", line + "Details: section 4.", ""]
+
+
+def _runs_rows(summary: list[dict]) -> list[str]:
+    md = ["| profile | force at t = 1 (N) | t95 (s) | Newton iterations | sub-steps |",
+          "|---|---|---|---|---|"]
+    for s in summary:
+        md.append(f"| {s['profile']['name']} | {s['force_t1']:.4f} | {s['t95']:.2f} | "
+                  f"{s['newton_iterations']} | {s['substeps']} |")
+    return [*md, ""]
+
+
+def _parameter_appendix(cfg: dict) -> list[str]:
+    md = ["## Appendix A. The model and its parameters", "",
+          "Every constant of this run; **[choice]** marks what the paper leaves out (reasons "
+          "and sources: `fullfe/MODEL.md`). Mesh and time-step convergence: the README's "
+          "*Verification* (`python -m fullfe.benchmarks.convergence`).", "",
           "| parameter | value | note |", "|---|---|---|"]
     for name, value, choice, note in parameter_rows(cfg):
         md.append(f"| {name} | {_cell(value)} | {'**[choice]** ' if choice else ''}"
                   f"{_cell(note)} |")
-    md += ["", "Mesh and time-step convergence: see the README's *Verification* "
-           "(`python -m fullfe.benchmarks.convergence`).", "",
-           "### The runs", "", "| profile | force at t = 1 (N) | t95 (s) | Newton iterations |"
-           " sub-steps |", "|---|---|---|---|---|"]
-    for s in summary:
-        md.append(f"| {s['profile']['name']} | {s['force_t1']:.4f} | {s['t95']:.2f} | "
-                  f"{s['newton_iterations']} | {s['substeps']} |")
-    md += ["", "## 2. The paper's findings, tested on these results", ""]
+    return [*md, ""]
+
+
+def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
+                   corr: list[CorrelationRow], figures: list[Path],
+                   rom: RomReport | None = None) -> str:
+    """The report's Markdown: a one-screen summary, then the runs, the findings, the
+    correlations, the reduced model (``rom``: None when none was trained) and, in an
+    appendix, every parameter."""
+    md = [f"# pennate report (version {__version__}, configuration {config_hash(cfg)})", "",
+          *_summary_rows(claims, rom, figures), "## 1. The runs", "", *_runs_rows(summary),
+          "## 2. The paper's findings, tested on these results", ""]
     for c in claims:
         md += [f"**Claim {c['number']} — {c['verdict']}.** {c['claim']}", "",
                f"*Measured:* {c['measured']}", "", f"*Why:* {c['why']}", ""]
@@ -255,64 +304,40 @@ def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
            "The full table is `correlations.csv` (profile, source, RoI, pair, r_s, p-value, n, "
            "flag).", ""]
     for f in figures:
-        md += [f"![{f.stem}]({f.name})", ""]
+        if f.stem != "fig00":
+            md += [f"![{f.stem}]({f.name})", ""]
     md += ["## 4. The reduced model against the FE", ""]
     if rom is not None:
         md += rom_section(rom)
     else:
         md += ["No reduced model in this output folder (no `rom/`): run `pennate reproduce` "
                "(or `pennate rom train`) to add the comparison.", ""]
-    return "\n".join(md)
+    return "\n".join([*md, *_parameter_appendix(cfg)])
 
 
-def _inline(text: str) -> str:
-    text = html.escape(text)
-    text = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", text)
-    text = re.sub(r"`(.+?)`", r"<code>\1</code>", text)
-    return re.sub(r"\*(.+?)\*", r"<i>\1</i>", text)
+def _markdown_it():
+    from markdown_it import MarkdownIt
 
-
-def _split_row(row: str) -> list[str]:
-    """The cells of a Markdown table row; ``\\|`` is a literal '|' inside a cell."""
-    return re.split(r"(?<!\\)\|", row.strip().removeprefix("|").removesuffix("|"))
+    return MarkdownIt("commonmark", {"html": False}).enable("table")
 
 
 def to_html(md: str, folder: Path) -> str:
-    """A small Markdown subset (headings, tables, paragraphs, images; **bold**, *italic*,
-    `code`; ``\\|`` in a table cell) to self-contained HTML."""
-    body, table = [], []
-
-    def flush():
-        if table:
-            rows = [r for r in table if not re.match(r"^\|[-| ]+\|$", r)]
-            cells = [[_inline(c.strip().replace("\\|", "|")) for c in _split_row(r)]
-                     for r in rows]
-            head = "".join(f"<th>{c}</th>" for c in cells[0])
-            rest = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>"
-                           for r in cells[1:])
-            body.append(f"<table><tr>{head}</tr>{rest}</table>")
-            table.clear()
-
-    for line in md.splitlines():
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush()
-        if m := re.match(r"!\[(.*)\]\((.*)\)", line):
-            data = base64.b64encode((folder / m.group(2)).read_bytes()).decode()
-            body.append(f'<figure><img alt="{html.escape(m.group(1))}" '
-                        f'src="data:image/png;base64,{data}"/></figure>')
-        elif m := re.match(r"(#+) (.*)", line):
-            n = len(m.group(1))
-            body.append(f"<h{n}>{html.escape(m.group(2))}</h{n}>")
-        elif line.strip():
-            body.append(f"<p>{_inline(line)}</p>")
-    flush()
+    """Self-contained HTML of the report's Markdown (markdown-it-py, CommonMark with tables);
+    every image is embedded as a data URI, read from ``folder``."""
+    parser = _markdown_it()
+    tokens = parser.parse(md)
+    for tok in tokens:
+        for child in tok.children or []:
+            if child.type == "image":
+                src = folder / child.attrGet("src")
+                data = base64.b64encode(src.read_bytes()).decode()
+                child.attrSet("src", f"data:image/png;base64,{data}")
+    body = parser.renderer.render(tokens, parser.options, {})
     style = ("body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
              "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #bbb;"
              "padding:2px 6px}img{max-width:100%}")
     return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>pennate report</title>"
-            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
+            f"<style>{style}</style></head><body>{body}</body></html>\n")
 
 
 def write_report(folder: Path, md: str) -> tuple[Path, Path]:

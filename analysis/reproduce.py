@@ -8,7 +8,7 @@ and the report, all under one output folder.
 from __future__ import annotations
 
 import json
-import math
+import logging
 import time
 from collections.abc import Mapping
 from dataclasses import replace
@@ -19,30 +19,20 @@ import numpy as np
 from fullfe.config import config_hash
 from fullfe.io import read_json
 from fullfe.model import build_model
-from fullfe.profiles import PROFILE_NAMES, parse_profiles
+from fullfe.profiles import parse_profiles
 from fullfe.sweep import run_sweep
 from rom.io import read_meta
 
 from .claims import all_claims, write_claims
 from .correlations import correlation_table, write_correlations
 from .report import build_markdown, write_report
-from .results import Result, load_all, load_result
+from .results import Result, load_all, load_folder
 from .rom_compare import RomReport, compare, write_error_table, write_spearman_table
 
-
-def _rom_profiles(base: Path) -> dict[str, Result]:
-    """The reduced-model histories in ``base/<profile>/`` (none: {}), Table-4 order first."""
-    if not base.is_dir():
-        return {}
-    folders = [p for p in base.iterdir()
-               if p.is_dir() and not p.name.startswith(".") and (p / "timeseries.csv").is_file()]
-    rank = {n: i for i, n in enumerate(PROFILE_NAMES)}
-    folders.sort(key=lambda p: (rank.get(p.name, math.inf), p.name))
-    results = (load_result(p, "rom") for p in folders)
-    return {r.name: r for r in results}
+log = logging.getLogger(__name__)
 
 
-def _rom_meta(path: Path, log) -> tuple[dict, int | None]:
+def _rom_meta(path: Path) -> tuple[dict, int | None]:
     """The ROM file's metadata and its number of elements (the length of its weights)."""
     if not path.is_file():
         return {}, None
@@ -51,27 +41,27 @@ def _rom_meta(path: Path, log) -> tuple[dict, int | None]:
         with np.load(path) as f:
             n = int(f["weights"].size) if "weights" in f else meta.get("n_elements")
     except (OSError, ValueError, KeyError) as err:
-        log(f"  warning: cannot read the reduced model '{path}': {err}")
+        log.warning(f"  warning: cannot read the reduced model '{path}': {err}")
         return {}, None
     return meta, n
 
 
 def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
-               figures: bool = True, log=print) -> RomReport | None:
+               figures: bool = True) -> RomReport | None:
     """Compare ``out/rom`` (and ``out/rom/cv``) with the FE results; write
     ``dest/rom_errors.csv``, ``dest/rom_spearman.csv`` and Figs. 17-18. None without
     ``out/rom``."""
     base = Path(out) / "rom"
     if not base.is_dir():
         return None
-    meta, n_elements = _rom_meta(base / "rom.npz", log)
-    rom = _rom_profiles(base)
-    cv = _rom_profiles(base / "cv") if (base / "cv").is_dir() else None
+    meta, n_elements = _rom_meta(base / "rom.npz")
+    rom = load_folder(base, "rom")
+    cv = load_folder(base / "cv", "rom")
     rep = compare(fe, rom, cv or None, meta, n_elements, read_json(base / "speed.json"), fe_hash)
     write_error_table(rep.errors, dest / "rom_errors.csv")
     write_spearman_table(rep.spearman, dest / "rom_spearman.csv")
-    log(f"  reduced model: {len(rom)} profile(s), cross-validation: "
-        f"{len(cv) if cv else 'not run'}")
+    log.info(f"  reduced model: {len(rom)} profile(s), cross-validation: "
+             f"{len(cv) if cv else 'not run'}")
     if figures and rom:
         from .figures_rom import rom_figures
 
@@ -80,19 +70,17 @@ def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
     return rep
 
 
-def report(out: Path, cfg: dict, figures: bool = True, log=print) -> Path:
+def report(out: Path, cfg: dict, figures: bool = True) -> Path:
     """Analyse ``out/fe`` (and ``out/rom`` when there is one: :func:`rom_report`) and write
     ``out/report/``; returns the HTML path."""
     out = Path(out)
     dest = out / "report"
     results = load_all(out, "fe")
-    if not results:
-        raise ValueError(f"no FE results under {out / 'fe'}: run `pennate fe --out {out}` first")
     metas = [m for m in (read_json(out / "fe" / n / "meta.json") for n in results) if m]
     recorded = [m["config"] for m in metas if "config" in m]
     if recorded:  # the configuration the results were computed with, not today's default
         cfg = recorded[0]
-    log(f"analysing {len(results)} profile(s) -> {dest}")
+    log.info(f"analysing {len(results)} profile(s) -> {dest}")
     corr = correlation_table(results.values())
     write_correlations(corr, dest / "correlations.csv")
     claims = all_claims(results)
@@ -101,11 +89,9 @@ def report(out: Path, cfg: dict, figures: bool = True, log=print) -> Path:
     if figures:
         from .figures import all_figures
 
-        t0 = time.perf_counter()
         paths = [p for p in all_figures(results, build_model(cfg), dest) if p.suffix == ".png"]
-        log(f"  {len(paths)} figures ({time.perf_counter() - t0:.0f} s)")
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
-    rom = rom_report(out, results, fe_hash, dest, figures=figures, log=log)
+    rom = rom_report(out, results, fe_hash, dest, figures=figures)
     md = build_markdown(cfg, metas, json.loads((dest / "claims.json").read_text()), corr,
                         paths, rom)
     return write_report(dest, md)[1]
@@ -132,25 +118,26 @@ def rom_headline(summary: Mapping | None) -> list[str]:
 
 
 def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = None,
-              figures: bool = True, rom: bool = True, cv: bool = True, log=print) -> int:
+              figures: bool = True, rom: bool = True, cv: bool = True) -> int:
     """The whole pipeline; returns the exit status (1 if a profile failed). ``rom=False``
-    skips the reduced model; ``cv=False`` its leave-one-out cross-validation."""
+    skips the reduced model; ``cv=False`` its leave-one-out cross-validation. Progress goes
+    to the log (stderr); the verdicts and headline numbers to stdout."""
     t0 = time.perf_counter()
     out = Path(out)
     failures = run_sweep(parse_profiles(profiles, float(cfg["time"]["duration"])), cfg, out,
-                         jobs=jobs, log=log)
+                         jobs=jobs)
     summary = None
     if rom and failures:
-        log(f"skipping the reduced model: {len(failures)} FE profile(s) failed")
+        log.warning(f"skipping the reduced model: {len(failures)} FE profile(s) failed")
     elif rom:
         from rom.evaluate import rom_stage  # imported only when the reduced model is wanted
 
-        summary = rom_stage(out, cfg, log=log, cv=cv)
-    html = report(out, cfg, figures=figures, log=log)
+        summary = rom_stage(out, cfg, cv=cv)
+    html = report(out, cfg, figures=figures)
     claims = json.loads((out / "report" / "claims.json").read_text())
-    log(f"\ndone in {time.perf_counter() - t0:.0f} s. Report: {html}")
+    print(f"done in {time.perf_counter() - t0:.0f} s. Report: {html}")
     for c in claims:
-        log(f"  claim {c['number']}: {c['verdict']}")
+        print(f"  claim {c['number']}: {c['verdict']}")
     for line in rom_headline(summary):
-        log(line)
+        print(line)
     return 1 if failures else 0

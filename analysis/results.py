@@ -1,15 +1,14 @@
 """Load the outputs of a run (full FE or reduced model) into plain numpy structures.
 
-Layout read (written by ``pennate fe``): ``<out>/<source>/<profile>/timeseries.csv`` with
-columns ``t, activation, force`` then ``<RoI>_<q>``, ``lines.csv`` (long format ``t, line,
-distance, <q>...``) and ``meta.json``. A reduced-model query writes the same
-``timeseries.csv``; its ``lines.csv`` and ``meta.json`` are optional. Every missing or corrupt
-file is a :class:`ValueError` that names the file.
+Layout read (written by ``pennate fe``): ``<out>/<source>/<profile>/timeseries.csv`` (a
+:class:`~fullfe.history.History`), ``lines.csv`` (long format ``t, line, distance, <q>...``)
+and ``meta.json``. A reduced-model prediction writes the same ``timeseries.csv``; its
+``lines.csv`` and ``meta.json`` are optional. Every missing or corrupt file is a
+:class:`ValueError` that names the file.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from collections.abc import Callable
@@ -19,13 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fullfe.outputs import QUANTITIES, ROIS
-from fullfe.profiles import PROFILE_NAMES
+from fullfe.history import LINE_NAMES, QUANTITIES, History
+from fullfe.io import numeric_columns, read_csv
+from fullfe.profiles import PROFILE_NAMES, table4_family
 
 SOURCES = ("fe", "rom")
-LINE_NAMES = ("L1", "L2", "L_long", "L_short")
-FAMILIES = ("linear", "NL5", "NL10")
-A0_LEVELS = (0.1, 0.3, 0.5, 0.7, 1.0)  # Table 4
 
 
 @dataclass(frozen=True)
@@ -52,20 +49,26 @@ class Lines:
 
 @dataclass(frozen=True, eq=False)
 class Result:
-    """One profile's outputs: time series, RoI series and (loaded on first use) the lines.
-
-    ``roi[(roi, q)]`` is the series of quantity ``q`` (``p``, ``e1``, ...) at RoI ``roi``
-    (``'A'`` ... ``'E'``), aligned with ``t``.
-    """
+    """One profile's outputs: its :class:`~fullfe.history.History`, its metadata and (loaded
+    on first use) the lines."""
 
     name: str
     source: str
-    t: np.ndarray
-    activation: np.ndarray
-    force: np.ndarray
-    roi: dict[tuple[str, str], np.ndarray]
+    history: History
     meta: dict = field(default_factory=dict)
     lines_loader: Callable[[], Lines] | None = field(default=None, repr=False)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.history.times
+
+    @property
+    def activation(self) -> np.ndarray:
+        return self.history.activation
+
+    @property
+    def force(self) -> np.ndarray:
+        return self.history.force
 
     @cached_property
     def lines(self) -> Lines:
@@ -77,8 +80,7 @@ class Result:
     @property
     def family(self) -> str:
         """``'linear'``, ``'NL5'``, ``'NL10'`` (or ``'other'``), from the profile name."""
-        head = self.name.split("_A")[0]
-        return {"L": "linear", "NL5": "NL5", "NL10": "NL10"}.get(head, "other")
+        return table4_family(self.name)
 
     @property
     def A0(self) -> float:
@@ -90,63 +92,22 @@ class Result:
 
     def series(self, q: str, roi: str | None = None) -> np.ndarray:
         """``force`` / ``activation`` (roi ignored) or the RoI series of ``q``."""
-        if q in ("force", "activation"):
-            return getattr(self, q)
-        if roi is None:
-            raise ValueError(f"quantity {q!r} needs a RoI (one of {', '.join(ROIS)})")
-        return self.roi[(roi, q)]
-
-
-def _read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
-    if not path.is_file():
-        raise ValueError(f"missing output file '{path}'")
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
-        raise ValueError(f"cannot read '{path}': {err}") from err
-    if len(rows) < 2:
-        raise ValueError(f"'{path}' has no data rows")
-    return rows[0], rows[1:]
-
-
-def _float_columns(path: Path, header, rows, names) -> dict[str, np.ndarray]:
-    missing = [n for n in names if n not in header]
-    if missing:
-        raise ValueError(f"'{path}' lacks column(s) {', '.join(missing)}")
-    idx = [header.index(n) for n in names]
-    try:
-        data = np.array([[float(r[i]) for i in idx] for r in rows], dtype=float)
-    except (ValueError, IndexError) as err:
-        raise ValueError(f"'{path}' has a malformed row: {err}") from err
-    return {n: data[:, j] for j, n in enumerate(names)}
-
-
-def read_timeseries(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a ``timeseries.csv`` (``t``, ``activation``, ``force``, ``<RoI>_<q>``)."""
-    path = Path(path)
-    header, rows = _read_rows(path)
-    names = ["t", "activation", "force"] + [f"{r}_{q}" for r in ROIS for q in QUANTITIES]
-    cols = _float_columns(path, header, rows, names)
-    t = cols["t"]
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError(f"'{path}': column t must be finite and strictly increasing")
-    return cols
+        return self.history.series(q, roi)
 
 
 def read_lines(path: Path) -> Lines:
     """A long-format ``lines.csv`` as :class:`Lines`."""
     path = Path(path)
-    header, rows = _read_rows(path)
+    header, rows = read_csv(path)
     if "line" not in header:
         raise ValueError(f"'{path}' lacks column line")
     li = header.index("line")
-    names = [r[li] if li < len(r) else "" for r in rows]
-    cols = _float_columns(path, header, rows, ["t", "distance", *QUANTITIES])
+    names = np.array([r[li] if li < len(r) else "" for r in rows])
+    cols = numeric_columns(path, header, rows, ["t", "distance", *QUANTITIES])
     times = np.unique(cols["t"])
     distance, values = {}, {}
     for line in LINE_NAMES:
-        sel = np.array([n == line for n in names])
+        sel = names == line
         if not sel.any():
             raise ValueError(f"'{path}' has no rows for line {line}")
         n_pts = int(sel.sum()) // times.size
@@ -184,39 +145,36 @@ def load_result(folder: Path, source: str = "fe", name: str | None = None) -> Re
     if not folder.is_dir():
         raise ValueError(f"result folder '{folder}' does not exist")
     meta = _read_meta(folder / "meta.json", required=source == "fe")
-    cols = read_timeseries(folder / "timeseries.csv")
-    roi = {(r, q): cols[f"{r}_{q}"] for r in ROIS for q in QUANTITIES}
+    history = History.from_csv(folder / "timeseries.csv")
     lines_path = folder / "lines.csv"
     loader = (lambda: read_lines(lines_path)) if lines_path.is_file() else None
     if name is None:
         prof = meta.get("profile", {})
         name = prof.get("name", folder.name) if isinstance(prof, dict) else folder.name
-    return Result(
-        str(name), source, cols["t"], cols["activation"], cols["force"], roi, meta, loader
-    )
+    return Result(str(name), source, history, meta, loader)
 
 
-def load_all(out: Path, source: str = "fe") -> dict[str, Result]:
-    """Every profile under ``<out>/<source>/`` (folders with a ``timeseries.csv``), Table-4
+def load_folder(base: Path, source: str) -> dict[str, Result]:
+    """Every profile folder with a ``timeseries.csv`` under ``base`` (none: {}), Table-4
     profiles first in their order, then the others by name."""
-    base = Path(out) / source
+    base = Path(base)
     if not base.is_dir():
-        raise ValueError(f"no '{source}' results: folder '{base}' does not exist")
-    folders = [
-        p
-        for p in base.iterdir()
-        if p.is_dir() and not p.name.startswith(".") and (p / "timeseries.csv").is_file()
-    ]
-    if not folders:
-        raise ValueError(f"no profile folders with a timeseries.csv under '{base}'")
+        return {}
+    folders = [p for p in base.iterdir()
+               if p.is_dir() and not p.name.startswith(".") and (p / "timeseries.csv").is_file()]
     rank = {n: i for i, n in enumerate(PROFILE_NAMES)}
     folders.sort(key=lambda p: (rank.get(p.name, math.inf), p.name))
     results = (load_result(p, source) for p in folders)
     return {r.name: r for r in results}
 
 
-def profile_name(family: str, A0: float) -> str:
-    """Table-4 name of a family (``'linear'``, ``'NL5'``, ``'NL10'``) and level."""
-    if family not in FAMILIES:
-        raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
-    return f"{'L' if family == 'linear' else family}_A{A0:.1f}"
+def load_all(out: Path, source: str = "fe") -> dict[str, Result]:
+    """Every profile under ``<out>/<source>/`` (:func:`load_folder`); an error when there is
+    none."""
+    base = Path(out) / source
+    if not base.is_dir():
+        raise ValueError(f"no '{source}' results: folder '{base}' does not exist")
+    results = load_folder(base, source)
+    if not results:
+        raise ValueError(f"no profile folders with a timeseries.csv under '{base}'")
+    return results

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from fullfe.io import write_csv
-from fullfe.outputs import QUANTITIES, ROIS
 from rom.errors import TARGETS, output_errors, worst
 
 from .correlations import after_start, compare_sources, correlation_table, lookup
@@ -99,13 +98,6 @@ class RomReport:
     figures: list[Path] = field(default_factory=list)
 
 
-def outputs(res: Result) -> dict[str, np.ndarray]:
-    """A result as the mapping of :mod:`rom.errors`: ``force`` and ``<RoI>_<q>``."""
-    out = {"force": res.force}
-    out.update({f"{r}_{q}": res.roi[(r, q)] for r in ROIS for q in QUANTITIES})
-    return out
-
-
 def check_grid(approx: Result, ref: Result) -> None:
     """Raise a ValueError naming the profile unless both results share the time grid."""
     if approx.t.shape == ref.t.shape and np.allclose(approx.t, ref.t, rtol=1e-9, atol=1e-12):
@@ -136,7 +128,7 @@ def error_rows(approx: Mapping[str, Result], ref: Mapping[str, Result], set_name
     """Per profile and quantity the worst error over the RoIs against its target."""
     rows = []
     for a, r in paired(approx, ref):
-        errs = output_errors(outputs(a), outputs(r))
+        errs = output_errors(a.history, r.history)
         for q, bound in TARGETS.items():
             e, roi = worst(errs, q)
             rows.append(ErrorRow(set_name, r.name, _held_out(a), q, roi or "", e, bound,

@@ -12,8 +12,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from .results import A0_LEVELS, FAMILIES  # noqa: E402
-
 FAMILY_CMAP = {"linear": "Blues", "NL5": "Oranges", "NL10": "Greens"}
 FAMILY_COLOUR = {"linear": "tab:blue", "NL5": "tab:orange", "NL10": "tab:green"}
 FAMILY_LABEL = {
@@ -67,4 +65,4 @@ def save(fig: Figure, stem: str | Path, dpi: int = 150) -> list[Path]:
     return paths
 
 
-__all__ = ["A0_LEVELS", "FAMILIES", "LABELS", "new_figure", "profile_colour", "save"]
+__all__ = ["LABELS", "new_figure", "profile_colour", "save"]

@@ -1,25 +1,35 @@
 """pennate.fullfe: the full-fidelity finite element model of a pennate muscle-tendon complex.
 
-Importing this package switches JAX to double precision: with a bulk modulus of 1e5 N/cm^2
-and stresses of order 1 N/cm^2, single precision cannot resolve the dilatation.
+Importing this package is cheap: JAX is imported only by the modules that compute (so that
+``pennate --help`` answers at once). It arranges two JAX settings for when JAX loads:
 
-It also sets ``EQX_ON_ERROR=nan`` (unless already set, and only if equinox is not yet
-imported): equinox's runtime checks inside diffrax otherwise embed a host callback whose
-identity changes with every process, so that the persistent compilation cache never hits for
-the reduced model (measured: a repeated ``pennate query`` compiled for 21 s every time; with
-it, the compiled solve loads from the cache in 4 s). Our solvers report failures through
-their results (``converged`` flags, diffrax ``RESULTS``), not through those checks.
+- double precision (``JAX_ENABLE_X64``): with a bulk modulus of 1e5 N/cm^2 and stresses of
+  order 1 N/cm^2, single precision cannot resolve the dilatation;
+- ``EQX_ON_ERROR=nan`` (unless set, and only if equinox is not yet imported): equinox's
+  runtime checks inside diffrax otherwise embed a host callback whose identity changes with
+  every process, so that the persistent compilation cache never hits for the reduced model.
+  Our solvers report failures through their results (``converged`` flags, diffrax
+  ``RESULTS``), not through those checks.
+
+The model document is ``fullfe/MODEL.md``.
 """
 
+import importlib
 import os
 import sys
+from importlib.metadata import PackageNotFoundError, version
 
 if "equinox" not in sys.modules:
     os.environ.setdefault("EQX_ON_ERROR", "nan")
+if "jax" in sys.modules:  # imported before us: switch it now
+    sys.modules["jax"].config.update("jax_enable_x64", True)
+else:  # read by JAX when it is first imported
+    os.environ["JAX_ENABLE_X64"] = "1"
 
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
+try:
+    __version__ = version("pennate")  # the one place: pyproject.toml
+except PackageNotFoundError:  # a source tree that is not installed
+    __version__ = "0+unknown"
 
 
 def enable_compilation_cache(path: str | None = None) -> str | None:
@@ -32,6 +42,8 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
         os.path.expanduser("~"), ".cache", "pennate", "jax")
     if path == "off":
         return None
+    import jax
+
     os.makedirs(path, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
@@ -39,11 +51,19 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     return path
 
 
-__version__ = "0.1.0"
+_LAZY = {"NewtonOptions": ".newton", "Problem": ".problem", "Support": ".problem",
+         "Traction": ".problem", "QuasiStatic": ".quasistatic", "Solution": ".quasistatic",
+         "StepFailure": ".quasistatic", "solve_quasistatic": ".quasistatic",
+         "History": ".history"}
 
-from .newton import NewtonOptions  # noqa: E402
-from .problem import Problem, Support, Traction  # noqa: E402
-from .quasistatic import QuasiStatic, Solution, StepFailure, solve_quasistatic  # noqa: E402
 
-__all__ = ["NewtonOptions", "Problem", "QuasiStatic", "Solution", "StepFailure", "Support",
-           "Traction", "solve_quasistatic", "__version__"]
+def __getattr__(name: str):
+    """The engine's names, imported on first use (PEP 562)."""
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module 'fullfe' has no attribute {name!r}")
+
+
+__all__ = ["History", "NewtonOptions", "Problem", "QuasiStatic", "Solution", "StepFailure",
+           "Support", "Traction", "__version__", "enable_compilation_cache",
+           "solve_quasistatic"]

@@ -1,4 +1,4 @@
-r"""Geometry and structured mesh of the generic unipennate muscle-tendon complex (MODEL.md).
+r"""Geometry and structured mesh of the generic unipennate muscle-tendon complex (fullfe/MODEL.md).
 
 With :math:`W = L_f\sin\theta` and :math:`h = L_f\cos\theta`, a point of the belly is
 

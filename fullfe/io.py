@@ -59,18 +59,35 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def read_columns(path: Path) -> dict[str, np.ndarray]:
-    """A numeric CSV with a header row, as column name -> values (what :func:`write_csv`
-    wrote); a clear error for a missing or malformed file."""
-    import csv
-
+def read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    """Header and data rows of a CSV file; a clear error naming a missing, unreadable or
+    empty file (the one CSV reader of the package)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"missing output file '{path}'")
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8") as f:
             rows = list(csv.reader(f))
-        data = np.asarray(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
-    except (OSError, ValueError, IndexError) as err:
-        raise ValueError(f"cannot read the numeric CSV '{path}': {err}") from err
-    return {c: data[:, i] for i, c in enumerate(rows[0])}
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ValueError(f"cannot read '{path}': {err}") from err
+    if len(rows) < 2:
+        raise ValueError(f"'{path}' has no data rows")
+    return rows[0], rows[1:]
+
+
+def numeric_columns(path: Path, header: Sequence[str], rows: Sequence[Sequence[str]],
+                    names: Sequence[str]) -> dict[str, np.ndarray]:
+    """The columns ``names`` of rows read by :func:`read_csv`, as float arrays."""
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise ValueError(f"'{path}' lacks column(s) {', '.join(missing[:8])}"
+                         + (" ..." if len(missing) > 8 else ""))
+    idx = [list(header).index(n) for n in names]
+    try:
+        data = np.array([[float(r[i]) for i in idx] for r in rows], dtype=float)
+    except (ValueError, IndexError) as err:
+        raise ValueError(f"'{path}' has a malformed row: {err}") from err
+    return {n: data[:, j] for j, n in enumerate(names)}
 
 
 def read_json(path: Path) -> dict | None:

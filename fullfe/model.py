@@ -11,17 +11,20 @@ from .config import config_hash, load_config, require
 from .geometry import Geometry, build_mesh, geometry_from_config
 from .materials import muscle_from_config, tendon_from_config
 from .newton import NewtonOptions
+from .outputs import Sites, sites_from_config
 from .problem import Problem, Support
 
 
 @dataclass
 class MuscleModel:
-    """Configuration, geometry, mesh and boundary-value problem of the muscle-tendon complex."""
+    """Configuration, geometry, mesh, boundary-value problem and output sites of the
+    muscle-tendon complex."""
 
     cfg: dict[str, Any]
     geometry: Geometry
     problem: Problem
     options: NewtonOptions
+    sites: Sites
 
     @property
     def mesh(self):
@@ -55,6 +58,7 @@ def build_model(cfg: dict[str, Any] | None = None) -> MuscleModel:
     """The model of ``cfg`` (default: the shipped configuration), with every value checked."""
     cfg = load_config() if cfg is None else cfg
     geo = geometry_from_config(cfg)
+    sites = sites_from_config(cfg)
     T = require(require(cfg, "time", "config"), "duration", "time")
     if not (isinstance(T, int | float) and 0 < T < np.inf):
         raise ValueError(f"'time.duration' must be > 0 s, got {T!r}")
@@ -64,4 +68,4 @@ def build_model(cfg: dict[str, Any] | None = None) -> MuscleModel:
     mesh = build_mesh(geo)
     problem = Problem(mesh, {"belly": muscle, "aponeurosis": tendon, "tendon": tendon},
                       supports=[Support("bottom"), Support("top")], thickness=thickness)
-    return MuscleModel(cfg, geo, problem, solver_options(cfg))
+    return MuscleModel(cfg, geo, problem, solver_options(cfg), sites)

@@ -1,5 +1,5 @@
 r"""What the muscle model reports: force, and pressure and strains at RoIs, along lines and
-per element (MODEL.md, "Outputs").
+per element (``fullfe/MODEL.md``, "Outputs").
 
 Every quantity comes from the element's modified (mean-dilatation) deformation gradient
 :math:`\bar F` and the Gauss-point stresses, because a Q1/P0 element controls only its mean
@@ -9,18 +9,52 @@ dilatation: the pointwise :math:`J` of a Q1 field in a nearly incompressible bod
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from skfem import CellBasis, ElementQuad1
 
+from .config import require
 from .geometry import Geometry
+from .history import LINE_NAMES, ROI_NAMES
 
-QUANTITIES = ("p", "p_hyd", "e1", "e3", "gmax", "evol", "stretch")
-ROIS = {"A": (0.92, 0.25), "B": (0.92, 0.50), "C": (0.92, 0.75), "D": (0.50, 0.50),
-        "E": (0.50, 0.92)}  # (s, u) belly coordinates [choice] MODEL.md
-ROI_RADIUS = 0.2  # cm [choice] MODEL.md
-LINE_ENDS = {"L1": ((0.92, 0.0), (0.92, 1.0)), "L2": ((0.50, 0.0), (0.50, 1.0)),
-             "L_long": ((0.0, 0.0), (1.0, 1.0)), "L_short": ((1.0, 0.0), (0.0, 1.0))}
+
+@dataclass(frozen=True)
+class Sites:
+    """Where the outputs are sampled: RoI centres and lines in belly coordinates (s, u), and
+    the RoI radius (cm). From the configuration's ``[roi]`` and ``[lines]`` tables."""
+
+    rois: dict[str, tuple[float, float]]
+    radius: float
+    lines: dict[str, tuple[tuple[float, float], tuple[float, float]]]
+
+
+def _unit_pair(v, where: str) -> tuple[float, float]:
+    ok = (isinstance(v, list | tuple) and len(v) == 2 and all(
+        isinstance(x, int | float) and not isinstance(x, bool) and 0 <= x <= 1 for x in v))
+    if not ok:
+        raise ValueError(f"'{where}' must be two belly coordinates [s, u] in [0, 1], got {v!r}")
+    return float(v[0]), float(v[1])
+
+
+def sites_from_config(cfg: dict[str, Any]) -> Sites:
+    """The :class:`Sites` of ``cfg``, every value checked (errors name the key)."""
+    roi, lines = require(cfg, "roi", "config"), require(cfg, "lines", "config")
+    radius = require(roi, "radius", "roi")
+    if isinstance(radius, bool) or not isinstance(radius, int | float) or not radius > 0:
+        raise ValueError(f"'roi.radius' must be a length > 0 cm, got {radius!r}")
+    for table, names, where in ((roi, ROI_NAMES, "roi"), (lines, LINE_NAMES, "lines")):
+        extra = sorted(set(table) - set(names) - ({"radius"} if where == "roi" else set()))
+        if extra:
+            raise ValueError(f"unknown key(s) {extra} in [{where}]; allowed: {', '.join(names)}")
+    centres = {r: _unit_pair(require(roi, r, "roi"), f"roi.{r}") for r in ROI_NAMES}
+    ends = {}
+    for ln in LINE_NAMES:
+        v = require(lines, ln, "lines")
+        if not (isinstance(v, list | tuple) and len(v) == 2):
+            raise ValueError(f"'lines.{ln}' must be two ends [[s, u], [s, u]], got {v!r}")
+        ends[ln] = (_unit_pair(v[0], f"lines.{ln}[0]"), _unit_pair(v[1], f"lines.{ln}[1]"))
+    return Sites(centres, float(radius), ends)
 
 
 def point_quantities(Fb, S, S_vol, N) -> dict[str, np.ndarray]:
@@ -70,11 +104,13 @@ class Sampler:
     line_distance: dict[str, np.ndarray]
     wdet: np.ndarray  # (n_belly, q)
 
-    def rois(self, qp: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
-        """Quadrature-weighted means within the RoI radius of belly Gauss-point fields."""
+    def rois(self, qp: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
+        """Quadrature-weighted means within the RoI radius of belly Gauss-point fields
+        (..., n_belly, q): RoI -> quantity -> (...) (floats for 2-D fields)."""
         out = {}
         for name, (e, q, w) in self.roi_index.items():
-            out[name] = {k: float(np.sum(v[e, q] * w)) for k, v in qp.items()}
+            out[name] = {k: np.sum(np.asarray(v)[..., e, q] * w, axis=-1)
+                         for k, v in qp.items()}
         return out
 
     def lines(self, means: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
@@ -103,17 +139,18 @@ def _bilinear(nodal: np.ndarray, st: np.ndarray) -> np.ndarray:
             + (1 - fx) * fy * nodal[i, j + 1] + fx * fy * nodal[i + 1, j + 1])
 
 
-def build_sampler(mesh, geometry: Geometry, belly: np.ndarray, n_points: int = 51) -> Sampler:
-    """RoI Gauss points (within :data:`ROI_RADIUS`, or the nearest one if none is) and the
-    four lines with ``n_points`` points each, distances from their x = 0 end."""
+def build_sampler(mesh, geometry: Geometry, belly: np.ndarray, sites: Sites,
+                  n_points: int = 51) -> Sampler:
+    """RoI Gauss points (within ``sites.radius``, or the nearest one if none is) and the
+    lines with ``n_points`` points each, distances from their x = 0 end."""
     basis = CellBasis(mesh, ElementQuad1(), intorder=2, elements=belly)
     xq = np.asarray(basis.mapping.F(basis.X, tind=belly))  # (2, n_belly, q)
     wdet = np.asarray(basis.dx)
     rois = {}
-    for name, (s, u) in ROIS.items():
+    for name, (s, u) in sites.rois.items():
         c = geometry.belly_point(s, u)
         d = np.hypot(xq[0] - c[0], xq[1] - c[1])
-        e, q = np.nonzero(d <= ROI_RADIUS)
+        e, q = np.nonzero(d <= sites.radius)
         if e.size == 0:
             e, q = np.unravel_index(np.argmin(d), d.shape)
             e, q = np.atleast_1d(e), np.atleast_1d(q)
@@ -121,7 +158,7 @@ def build_sampler(mesh, geometry: Geometry, belly: np.ndarray, n_points: int = 5
         rois[name] = (e, q, w / w.sum())
     t = np.linspace(0.0, 1.0, n_points)
     line_st, dist = {}, {}
-    for name, (a, b) in LINE_ENDS.items():
+    for name, (a, b) in sites.lines.items():
         st = np.outer(1 - t, a) + np.outer(t, b)
         xy = geometry.belly_point(st[:, 0], st[:, 1])
         line_st[name] = st

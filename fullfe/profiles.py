@@ -29,28 +29,37 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["PROFILE_NAMES", "Profile", "get_profile", "parse_profiles"]
+__all__ = ["PROFILE_NAMES", "TABLE4_A0", "TABLE4_FAMILIES", "Profile", "get_profile",
+           "parse_profiles", "table4_family", "table4_name"]
 
-_TABLE4_A0: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 1.0)
-_TABLE4_K: tuple[float, ...] = (5.0, 10.0)
+TABLE4_A0: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 1.0)
+"""The activation levels A0 of Table 4."""
+TABLE4_FAMILIES: dict[str, float | None] = {"linear": None, "NL5": 5.0, "NL10": 10.0}
+"""The three families of Table 4, by label, with their rate constant k (None: linear)."""
 _FAMILIES = ("linear", "nonlinear", "csv")
 _SPEC_KEYS = {"linear": ("A0",), "nonlinear": ("k", "A0")}
 # Tolerance, relative to T, on a CSV's coverage of [0, T].
 _COVER_RTOL = 1e-9
 
 
-def _table4_name(family: str, A0: float, k: float | None) -> str:
-    if family == "linear":
-        return f"L_A{A0:.1f}"
-    return f"NL{int(k)}_A{A0:.1f}"
+def table4_name(family: str, A0: float) -> str:
+    """The Table-4 name of a family label (``'linear'``, ``'NL5'``, ``'NL10'``) and level:
+    ``L_A0.1`` ... ``NL10_A1.0``."""
+    if family not in TABLE4_FAMILIES:
+        raise ValueError(f"family must be one of {', '.join(TABLE4_FAMILIES)}, got {family!r}")
+    return f"{'L' if family == 'linear' else family}_A{float(A0):.1f}"
 
 
-_TABLE4: dict[str, tuple[str, float, float | None]] = {}
-for _A0 in _TABLE4_A0:
-    _TABLE4[_table4_name("linear", _A0, None)] = ("linear", _A0, None)
-for _k in _TABLE4_K:
-    for _A0 in _TABLE4_A0:
-        _TABLE4[_table4_name("nonlinear", _A0, _k)] = ("nonlinear", _A0, _k)
+def table4_family(name: str) -> str:
+    """The family label of a profile name (``'linear'``, ``'NL5'``, ``'NL10'``), or
+    ``'other'`` for a name that is not of Table 4's form."""
+    head = name.split("_A")[0]
+    return {"L": "linear", "NL5": "NL5", "NL10": "NL10"}.get(head, "other")
+
+
+_TABLE4: dict[str, tuple[str, float, float | None]] = {
+    table4_name(label, A0): ("linear" if k is None else "nonlinear", A0, k)
+    for label, k in TABLE4_FAMILIES.items() for A0 in TABLE4_A0}
 
 PROFILE_NAMES: tuple[str, ...] = tuple(_TABLE4)
 """The fifteen profiles of Table 4, in order: linear, NL5, NL10; A0 increasing."""
@@ -265,8 +274,9 @@ def _parse_spec(spec: str, duration: float) -> Profile:
     k = found.get("k")
     if k is not None and k <= 0.0:
         raise ValueError(f"in profile spec {spec!r}: k = {k!r} must be > 0")
-    if (family == "linear" or k in _TABLE4_K) and A0 in _TABLE4_A0:
-        name = _table4_name(family, A0, k)
+    label = "linear" if family == "linear" else f"NL{_fmt(k)}"
+    if label in TABLE4_FAMILIES and A0 in TABLE4_A0:
+        name = table4_name(label, A0)
     elif family == "linear":
         name = f"linear_A{A0!r}"
     else:

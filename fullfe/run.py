@@ -19,15 +19,14 @@ import numpy as np
 
 from . import __version__
 from .assembly import quad_geometry
+from .history import QUANTITIES, ROI_COLUMNS, ROI_NAMES, History, roi_column
 from .io import read_json, write_csv, write_json, write_npz, write_pvd, write_vtu
 from .model import MuscleModel
-from .outputs import QUANTITIES, ROIS, build_sampler, element_means, point_quantities
+from .outputs import build_sampler, element_means, point_quantities
 from .profiles import Profile
 from .quasistatic import solve_quasistatic
 
-TIMESERIES_COLUMNS = ["t", "activation", "force"] + [
-    f"{r}_{q}" for r in ROIS for q in QUANTITIES]
-LINE_COLUMNS = ["t", "line", "distance"] + list(QUANTITIES)
+LINE_COLUMNS = ("t", "line", "distance", *QUANTITIES)
 FIELD_NAMES = ("p", "p_hyd", "evol", "e1", "e3", "gmax", "stretch")
 
 
@@ -38,20 +37,24 @@ class Recorder:
         self.model, self.profile = model, profile
         self.groups = model.problem.groups()
         self.belly = next(i for i, g in enumerate(self.groups) if "belly" in g.name)
-        self.sampler = build_sampler(model.mesh, model.geometry, self.groups[self.belly].elements)
+        self.sampler = build_sampler(model.mesh, model.geometry, self.groups[self.belly].elements,
+                                     model.sites)
         self.wdet = quad_geometry(model.mesh)[1]  # (n_elem, q) quadrature weights
         self.N = model.geometry.fibre_direction()
         self.bottom = model.force_dofs()
         self.top = 2 * model.problem.boundary_nodes("top") + 1
-        self.rows, self.line_rows, self.u, self.fields, self.info = [], [], [], [], []
-        self.equilibrium = 0.0
+        self.times, self.roi = [], {c: [] for c in ROI_COLUMNS}
+        self.line_rows, self.u, self.fields, self.info = [], [], [], []
+        self.equilibrium, self.force = 0.0, None
 
     def __call__(self, k, t, u, states, fields, info, reactions=None):
         per_group = [point_quantities(Fb, S, S_vol, self.N) for Fb, S, S_vol in fields]
         belly = per_group[self.belly]
         rois = self.sampler.rois(belly)
-        self.rows.append([t, float(self.profile(t)), np.nan]
-                         + [rois[r][q] for r in ROIS for q in QUANTITIES])
+        self.times.append(t)
+        for r in ROI_NAMES:
+            for q in QUANTITIES:
+                self.roi[roi_column(r, q)].append(float(rois[r][q]))
         means = [element_means(qp, self.wdet[g.elements]) for g, qp in zip(self.groups, per_group,
                                                                     strict=True)]
         lines = self.sampler.lines(means[self.belly])
@@ -73,9 +76,13 @@ class Recorder:
         force = -reactions[:, self.bottom].sum(axis=1)
         top = reactions[:, self.top].sum(axis=1)
         self.equilibrium = float(np.max(np.abs(top - force)))
-        for row, f in zip(self.rows, force, strict=True):
-            row[2] = f
+        self.force = force
         return force
+
+    def history(self) -> History:
+        """The recorded outputs (after :meth:`set_forces`)."""
+        t = np.asarray(self.times)
+        return History(t, self.profile(t), self.force, self.roi)
 
 
 def profile_hash(profile: Profile) -> str:
@@ -101,8 +108,9 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
     """Run ``profile`` on ``model``; write ``out/fe/<profile.name>/`` if ``out`` is given.
 
     Returns the run's summary (what ``meta.json`` holds); a dict passed as ``recorder``
-    receives the in-memory outputs (``recorder``: the :class:`Recorder`, ``columns``: the
-    time-series columns). Raises :class:`StepFailure` when the solver exhausts its cut-backs.
+    receives the in-memory outputs (``recorder``: the :class:`Recorder`, ``history``: the
+    :class:`~fullfe.history.History`, ``solution``). Raises :class:`StepFailure` when the
+    solver exhausts its cut-backs.
     """
     times = model.times()
     T = float(model.cfg["time"]["duration"])
@@ -123,7 +131,7 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
     force = rec.set_forces(sol.reactions)
     summary = _summary(model, profile, times, force, rec, wall)
     if recorder is not None:
-        recorder.update(recorder=rec, columns=TIMESERIES_COLUMNS, force=force, solution=sol)
+        recorder.update(recorder=rec, history=rec.history(), solution=sol)
     if out is not None:
         write_profile(Path(out) / "fe" / profile.name, model, rec, times, summary)
     return summary
@@ -165,11 +173,12 @@ def write_profile(folder: Path, model, rec: Recorder, times, summary: dict) -> N
 
 
 def _write_files(stage: Path, model, rec: Recorder, times, summary: dict) -> None:
-    write_csv(stage / "timeseries.csv", TIMESERIES_COLUMNS, rec.rows)
+    history = rec.history()
+    history.to_csv(stage / "timeseries.csv")
     write_csv(stage / "lines.csv", LINE_COLUMNS, rec.line_rows)
     fields = {q: np.stack([f[q] for f in rec.fields]) for q in FIELD_NAMES}
-    write_npz(stage / "snapshots.npz", times=times, activation=np.array([r[1] for r in rec.rows]),
-              force=np.array([r[2] for r in rec.rows]), u=np.stack(rec.u), **fields)
+    write_npz(stage / "snapshots.npz", times=times, activation=history.activation,
+              force=history.force, u=np.stack(rec.u), **fields)
     entries = []
     for k, t in enumerate(times):
         name = f"fields/step_{k:04d}.vtu"

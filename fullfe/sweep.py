@@ -8,11 +8,10 @@ residuals and does not stop the others. ``<out>/fe/summary.csv`` is rebuilt from
 
 from __future__ import annotations
 
+import logging
 import multiprocessing as mp
 import os
 import shutil
-import sys
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,9 @@ from typing import Any
 from .config import config_hash
 from .io import read_json, write_csv
 from .profiles import Profile
+from .progress import Progress
+
+log = logging.getLogger(__name__)
 
 SUMMARY_COLUMNS = ["profile", "peak_force", "force_t1", "t95", "newton_iterations", "substeps",
                    "max_substeps_per_step", "wall_s", "config_hash", "version"]
@@ -38,17 +40,13 @@ def _model(cfg):
     return _MODEL[key]
 
 
-def run_one(cfg: dict, profile: Profile, out: str, verbose: bool = False) -> dict:
+def run_one(cfg: dict, profile: Profile, out: str) -> dict:
     """Worker: run one profile and write its folder. Returns its summary, or a failure."""
     from .quasistatic import StepFailure
     from .run import run_profile
 
-    def progress(k, n):
-        if verbose and (k % max(n // 4, 1) == 0) and k:
-            print(f"  {profile.name}: step {k}/{n}", file=sys.stderr, flush=True)
-
     try:
-        return run_profile(_model(cfg), profile, out=Path(out), progress=progress)
+        return run_profile(_model(cfg), profile, out=Path(out))
     except StepFailure as err:
         return {"profile": {"name": profile.name}, "failed": str(err), "t": err.t,
                 "residuals": err.residuals}
@@ -68,30 +66,45 @@ def pending(profiles: list[Profile], cfg: dict, out: Path) -> tuple[list[Profile
     return todo, done
 
 
-def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = None,
-              log=print) -> list[dict]:
-    """Run the profiles not yet complete; returns the failures (empty when all succeeded)."""
+def default_jobs() -> int:
+    """The CPUs this process may use (its affinity mask, not the host's count)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # no sched_getaffinity (macOS)
+        return os.cpu_count() or 1
+
+
+def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = None
+              ) -> list[dict]:
+    """Run the profiles not yet complete; returns the failures (empty when all succeeded).
+
+    The configuration is checked (the model built once) before any profile starts: a bad
+    value is one clear error, not one failure per profile."""
+    from .model import build_model
+
+    build_model(cfg)
     out = Path(out)
     for stale in (out / "fe").glob(".tmp-*"):  # staging folders of a killed run
         if stale.is_dir() and not _alive(stale.name.rsplit("-", 1)[-1]):
             shutil.rmtree(stale, ignore_errors=True)
     todo, done = pending(profiles, cfg, out)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo) or 1))
+    jobs = max(1, min(jobs or default_jobs(), len(todo) or 1))
     if done:
-        log(f"skipping {len(done)} complete profile(s) with config {config_hash(cfg)}: "
-            f"{', '.join(done)}")
-    log(f"running {len(todo)} profile(s) on {jobs} process(es) -> {out / 'fe'}")
-    failures, t0 = [], time.perf_counter()
+        log.info(f"skipping {len(done)} complete profile(s) with config {config_hash(cfg)}: "
+                 f"{', '.join(done)}")
+    log.info(f"running {len(todo)} profile(s) on {jobs} process(es) -> {out / 'fe'}")
+    failures = []
     results = (_serial(todo, cfg, out) if jobs == 1 else _parallel(todo, cfg, out, jobs))
-    for k, res in enumerate(results, 1):
-        name = res["profile"]["name"]
-        if "failed" in res:
-            failures.append(res)
-            log(f"[{k}/{len(todo)}] {name}: FAILED at t = {res['t']:.4g} s: {res['failed']}")
-        else:
-            log(f"[{k}/{len(todo)}] {name}: peak force {res['peak_force']:.4g} N, "
-                f"{res['newton_iterations']} Newton iterations, {res['substeps']} sub-steps, "
-                f"{res['wall_s']:.1f} s  ({time.perf_counter() - t0:.0f} s elapsed)")
+    with Progress(len(todo), "FE sweep", unit="profile") as bar:
+        for res in results:
+            name = res["profile"]["name"]
+            if "failed" in res:
+                failures.append(res)
+                bar.advance(f"{name}: FAILED at t = {res['t']:.4g} s: {res['failed']}")
+            else:
+                bar.advance(f"{name}: peak force {res['peak_force']:.4g} N, "
+                            f"{res['newton_iterations']} Newton iterations, {res['substeps']} "
+                            f"sub-steps, {res['wall_s']:.1f} s")
     write_summary(out)
     return failures
 
@@ -109,7 +122,7 @@ def _alive(pid: str) -> bool:
 
 def _serial(todo, cfg, out):
     for p in todo:
-        yield run_one(cfg, p, str(out), verbose=True)
+        yield run_one(cfg, p, str(out))
 
 
 def _parallel(todo, cfg, out, jobs):

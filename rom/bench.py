@@ -10,6 +10,7 @@ cache (a fresh ``pennate query`` process). It needs a trained model under ``--ou
 
 from __future__ import annotations
 
+import logging
 import subprocess
 import sys
 import time
@@ -19,9 +20,12 @@ import numpy as np
 
 from fullfe.model import MuscleModel
 
-from .cli_ops import rom_path
+from .evaluate import TIMED_PROFILE
 from .io import load_reductor
-from .snapshots import HELD_OUT_PROFILE, fe_snapshots
+from .snapshots import fe_snapshots
+from .train import rom_path
+
+log = logging.getLogger(__name__)
 
 
 def random_profiles(n: int, times: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -46,14 +50,14 @@ def _best(f, repeat: int) -> float:
 
 
 def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,),
-              repeat: int = 3, cli: bool = True, log=print) -> dict:
-    """Measure and print; returns the numbers."""
+              repeat: int = 3, cli: bool = True) -> dict:
+    """Measure and print the table (stdout); returns the numbers."""
     path = rom_path(out)
     if not path.is_file():
         raise ValueError(f"no reduced model at '{path}': run `pennate rom train --from {out}`")
     model = load_reductor(path, fom).reduce()
-    name = HELD_OUT_PROFILE
-    log(f"reduced model {path}: {model.n_modes} modes, "
+    name = TIMED_PROFILE
+    log.info(f"reduced model {path}: {model.n_modes} modes, "
         f"{sum(model.op.n_weighted)} weighted elements (padded) of {fom.mesh.t.shape[1]}")
     fe_snapshots(fom, name)  # compiles the FE kernels
     fe_s = min(fe_snapshots(fom, name).wall_s for _ in range(repeat))
@@ -61,10 +65,10 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
     model.solve(name)
     first = time.perf_counter() - t0
     rom_s = _best(lambda: model.solve(name), repeat)
-    log(f"\n{'':<62} {'wall (s)':>10} {'FE / this':>10}")
+    print(f"\n{'':<62} {'wall (s)':>10} {'FE / this':>10}")
 
     def row(label, wall, ratio):
-        log(f"{label:<62} {wall:>10.3f} {ratio:>10.1f}")
+        print(f"{label:<62} {wall:>10.3f} {ratio:>10.1f}", flush=True)
 
     row("FE, one profile (serial)", fe_s, 1.0)
     row("reduced, one profile (after compilation)", rom_s, fe_s / rom_s)
@@ -76,7 +80,7 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
         t0 = time.perf_counter()  # includes compiling for this batch shape (first row: ~15 s)
         outs = model.solve_many(A, batch_size=bs)
         wall = time.perf_counter() - t0
-        ok = int(sum(bool(o["converged"].all()) for o in outs))
+        ok = int(sum(o.all_converged for o in outs))
         label = "one at a time" if bs is None else f"vmap chunks of {bs}"
         row(f"reduced, {batch} random profiles ({label}; {ok} converged; incl. compile)", wall,
             fe_s * batch / wall)
@@ -90,5 +94,5 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,
         res["cli_s"] = time.perf_counter() - t0
         row("CLI query, warm compilation cache (new process)", res["cli_s"],
             fe_s / res["cli_s"])
-    log("\ntargets: reduced >= 100x the FE per profile; 1,000 profiles < 10 s; CLI query < 3 s")
+    print("\ntargets: reduced >= 100x the FE per profile; 1,000 profiles < 10 s; CLI query < 3 s")
     return res

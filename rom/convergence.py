@@ -32,7 +32,7 @@ def time_convergence(steps=(10, 20, 40, 80), profile: str = "NL10_A0.3",
     coarse = min(steps)
     ref_steps = 4 * max(steps)
     ref = fe_snapshots(build_model(load_config(**base, time={"steps": ref_steps})), profile)
-    peak = float(np.max(np.abs(ref.force)))
+    peak = float(np.max(np.abs(ref.history.force)))
     rows = []
     for n in steps:
         fom = build_model(load_config(**base, time={"steps": n}))
@@ -40,14 +40,38 @@ def time_convergence(steps=(10, 20, 40, 80), profile: str = "NL10_A0.3",
         rom = red.reduce().solve(profile)
         fe = fe_snapshots(fom, profile)
         at = slice(None, None, n // coarse)
-        ref_at = ref.force[:: ref_steps // coarse]
-        rows.append({"steps": n, "rom_vs_ref": float(np.max(np.abs(rom["force"][at] - ref_at))
-                                                     / peak),
-                     "fe_vs_ref": float(np.max(np.abs(fe.force[at] - ref_at)) / peak),
-                     "rom_vs_fe": float(np.max(np.abs(rom["force"] - fe.force)) / peak),
-                     "converged": bool(rom["converged"].all())})
+        ref_at = ref.history.force[:: ref_steps // coarse]
+        force = rom.history.force
+        rows.append({"steps": n, "rom_vs_ref": float(np.max(np.abs(force[at] - ref_at)) / peak),
+                     "fe_vs_ref": float(np.max(np.abs(fe.history.force[at] - ref_at)) / peak),
+                     "rom_vs_fe": float(np.max(np.abs(force - fe.history.force)) / peak),
+                     "converged": rom.all_converged})
     for a, b in zip(rows, rows[1:], strict=False):
         b["order"] = float(np.log2(a["rom_vs_ref"] / b["rom_vs_ref"]))
+    return rows
+
+
+def successive_orders(steps=(10, 20, 40), profile: str = "NL10_A0.3", mesh=(4, 8, 1)
+                      ) -> list[dict]:
+    """As :func:`time_convergence` without a fine reference: the force at the coarsest grid's
+    instants for each step count, the order from successive differences
+    log2(|f_n - f_2n| / |f_2n - f_4n|), and the difference from the FE at the same steps."""
+    nf, na, ns = mesh
+    base = {"mesh": {"n_fibre": nf, "n_along": na, "n_strip": ns}}
+    coarse = min(steps)
+    rows, forces = [], []
+    for n in steps:
+        fom = build_model(load_config(**base, time={"steps": n}))
+        red = GalerkinReductor(fom, np.eye(int((~fom.problem.constrained()).sum())))
+        sol = red.reduce().solve(profile)
+        fe = fe_snapshots(fom, profile).history.force
+        force = sol.history.force
+        forces.append(force[:: n // coarse])
+        rows.append({"steps": n, "converged": sol.all_converged,
+                     "rom_vs_fe": float(np.max(np.abs(force - fe)) / np.max(np.abs(fe)))})
+    diffs = [np.max(np.abs(b - a)) for a, b in zip(forces, forces[1:], strict=False)]
+    for k in range(1, len(diffs)):
+        rows[k + 1]["order"] = float(np.log2(diffs[k - 1] / diffs[k]))
     return rows
 
 

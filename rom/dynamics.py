@@ -1,8 +1,8 @@
 r"""The reduced model in time: the internal variables as ODE states, integrated by diffrax.
 
 The reduced problem is a semi-explicit index-1 DAE. Its differential states live at the
-Gauss points of the evaluated elements (MODEL.md's continuous form, and the lag of the fibre
-stretch rate):
+Gauss points of the evaluated elements (``fullfe/MODEL.md``'s continuous form, and the lag
+of the fibre stretch rate):
 
 .. math::
     \dot z_p = -(z_p + \tilde S(q))/\tau_p \quad (z_p = H_p - \tilde S,\ \text{deviatoric and
@@ -11,7 +11,7 @@ stretch rate):
 and the reduced coordinates :math:`q` are algebraic: :math:`R(q; z, v, a(t)) = 0` with
 :math:`v = (\lambda - \ell)/\varepsilon` in :math:`f_V`. Differentiating the equilibrium
 would need :math:`\dot q`, which :math:`f_V` depends on: that is why the lag is there
-(MODEL.md's note); :math:`\varepsilon` is ``[rom] rate_lag``.
+(fullfe/MODEL.md's note); :math:`\varepsilon` is ``[rom] rate_lag``.
 
 :class:`QuasiStaticSolver` is a diffrax solver for this DAE, one step :math:`t_0 \to t_1`:
 the equilibrium is solved at :math:`t_1` (reduced Newton, :func:`rom.galerkin.step`) with

@@ -6,14 +6,14 @@ Weights :math:`w \ge 0` with few non-zeros such that, at training states :math:`
     \sum_e w_e\,\Phi_e^T r^b_e(u_k) \approx \sum_e \Phi_e^T r^b_e(u_k), \qquad
     b \in \{\text{fibre}, \text{rest}\}.
 
-The two blocks are fitted separately (MODEL.md): with no external load the total reduced force
-is zero at every equilibrium, so a fit of the sum alone is degenerate; the active-fibre
-contribution and the rest (matrix, tendon) cancel only in sum. The fibre block is the total
-minus the contribution of the same muscle with :math:`\sigma_{max} = 0`. Training states are
-the projected full-model snapshots :math:`\Phi q_k` with internal states replayed along them.
-Each (state, block) group of rows is scaled by its own target norm so that all states count
-alike. The weights come from a greedy non-negative least squares (Lawson-Hanson active set,
-stopped at the tolerance, Chapman et al. 2017).
+The two blocks are fitted separately (``fullfe/MODEL.md``): with no external load the total
+reduced force is zero at every equilibrium, so a fit of the sum alone is degenerate; the
+active-fibre contribution and the rest (matrix, tendon) cancel only in sum. The fibre block is
+the total minus the contribution of the same muscle with :math:`\sigma_{max} = 0`. Training
+states are the projected full-model snapshots :math:`\Phi q_k` with internal states replayed
+along them. Each (state, block) group of rows is scaled by its own target norm so that all
+states count alike. The weights come from a greedy non-negative least squares (Lawson-Hanson
+active set, stopped at the tolerance, Chapman et al. 2017).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 
 from fullfe.element import element_residual, element_state
 from fullfe.materials.laws import Muscle
+from fullfe.progress import Progress
 from fullfe.quasistatic import SLOW
 
 from .galerkin import _EL, ReducedOperator, element_u, init_states
@@ -77,7 +78,7 @@ def ecsw_system(blocks: list[np.ndarray], floor: float = 1e-12):
     return G, np.concatenate([t / np.linalg.norm(t) for B, t in keep])
 
 
-def greedy_nnls(G: np.ndarray, b: np.ndarray, rtol: float = 1e-4, max_nonzero: int | None = None):
+def greedy_nnls(G: np.ndarray, b: np.ndarray, rtol: float, max_nonzero: int | None = None):
     r"""Sparse :math:`w \ge 0` with :math:`\|Gw - b\| \le \mathrm{rtol}\,\|b\|`: Lawson-Hanson
     active-set NNLS that adds one column at a time and stops at the tolerance.
 
@@ -130,7 +131,8 @@ def _nnls_inner(gram, c, w, active):
             return w
 
 
-def ecsw_weights(reductor, snapshots, rtol: float = 1e-4, max_nonzero: int | None = None):
+def ecsw_weights(reductor, snapshots, rtol: float, max_nonzero: int | None = None,
+                 progress: bool = False):
     """ECSW weights per mesh element (n_elements,) for ``reductor``'s basis, trained on the
     full-model ``snapshots`` (a list of :class:`rom.snapshots.Snapshots`).
 
@@ -144,13 +146,16 @@ def ecsw_weights(reductor, snapshots, rtol: float = 1e-4, max_nonzero: int | Non
     cols = [g.elements[full.evaluated(i)[0]] for i, g in enumerate(full.groups)]
     order = np.concatenate(cols)
     blocks = []
-    for s in snapshots:
-        qs = full.project(s.u)
-        c = replay_contributions(op, jnp.asarray(s.times), jnp.asarray(s.activation),
-                                 jnp.asarray(qs))
-        for b in range(2):  # fibre, rest
-            per_elem = np.concatenate([np.asarray(g[b]) for g in c], axis=1)  # (nt, n, r)
-            blocks.extend(np.transpose(per_elem, (0, 2, 1)))  # nt blocks of (r, n)
+    with Progress(len(snapshots), "hyper-reduction fit", bar=None if progress else False) as bar:
+        for s in snapshots:
+            qs = full.project(s.u)
+            c = replay_contributions(op, jnp.asarray(s.times), jnp.asarray(s.activation),
+                                     jnp.asarray(qs))
+            for b in range(2):  # fibre, rest
+                per_elem = np.concatenate([np.asarray(g[b]) for g in c], axis=1)  # (nt, n, r)
+                blocks.extend(np.transpose(per_elem, (0, 2, 1)))  # nt blocks of (r, n)
+            if progress:
+                bar.advance(f"replayed {s.name}")
     G, target = ecsw_system(blocks)
     w_local, residual = greedy_nnls(G, target, rtol, max_nonzero)
     weights = np.zeros(reductor.problem.mesh.t.shape[1])

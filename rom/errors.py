@@ -11,7 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from fullfe.outputs import QUANTITIES, ROIS
+from fullfe.history import QUANTITIES, ROI_NAMES, roi_column
 
 TARGETS = {"force": 0.01, "p": 0.05, "e1": 0.02, "gmax": 0.02, "evol": 0.02}
 """Acceptance bound per output (a fraction of the FE's peak magnitude)."""
@@ -33,7 +33,7 @@ def output_errors(approx: Mapping[str, np.ndarray], ref: Mapping[str, np.ndarray
                   ) -> dict[str, float]:
     """Per output key (``force``, ``<RoI>_<q>`` for every RoI and quantity) the relative
     error of ``approx`` against ``ref`` (both mappings of key to history)."""
-    keys = ["force"] + [f"{r}_{q}" for r in ROIS for q in QUANTITIES]
+    keys = ["force"] + [roi_column(r, q) for r in ROI_NAMES for q in QUANTITIES]
     return {k: relative_error(approx[k], ref[k]) for k in keys}
 
 
@@ -42,8 +42,8 @@ def worst(errors: Mapping[str, float], quantity: str) -> tuple[float, str | None
     (``(error, None)`` for the force)."""
     if quantity == "force":
         return errors["force"], None
-    roi = max(ROIS, key=lambda r: errors[f"{r}_{quantity}"])
-    return errors[f"{roi}_{quantity}"], roi
+    roi = max(ROI_NAMES, key=lambda r: errors[roi_column(r, quantity)])
+    return errors[roi_column(roi, quantity)], roi
 
 
 def summary(errors: Mapping[str, float]) -> dict[str, float]:

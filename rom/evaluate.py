@@ -16,36 +16,37 @@ from __future__ import annotations
 
 import hashlib
 import json
-import time
+import logging
 from pathlib import Path
 
 import numpy as np
 from sklearn.model_selection import LeaveOneOut
 
-from fullfe.io import read_columns, read_json, write_json
+from fullfe.history import History
+from fullfe.io import read_json, write_json
 from fullfe.model import build_model
 from fullfe.profiles import PROFILE_NAMES
+from fullfe.progress import Progress
 
-from .cli_ops import (
-    fe_results,
-    fit,
-    require_converged,
-    rom_path,
-    rom_settings,
-    write_timeseries,
-)
 from .errors import TARGETS, output_errors, summary
 from .io import load_reductor, read_meta, save_reductor
-from .snapshots import HELD_OUT_PROFILE, fe_snapshots
+from .query import require_converged
+from .settings import RomSettings
+from .snapshots import fe_snapshots
+from .train import fe_results, fit, rom_path
+
+log = logging.getLogger(__name__)
 
 CV_BUCKET = 32
 """The folds' evaluated elements are padded to a multiple of this, so they share compilations."""
+TIMED_PROFILE = "NL10_A0.3"
+"""The profile the FE and the reduced model are timed on (held out by default)."""
 
 
-def settings_key(fom, settings: dict, training) -> str:
+def settings_key(fom, settings: RomSettings, training) -> str:
     """What a trained reduced model depends on: the FE configuration, the ``[rom]`` settings
     and the training profiles."""
-    blob = json.dumps([fom.hash, settings, list(training)], sort_keys=True).encode()
+    blob = json.dumps([fom.hash, settings.as_dict(), list(training)], sort_keys=True).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
@@ -53,10 +54,10 @@ def file_id(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
-def write_prediction(folder: Path, res: dict, meta: dict) -> None:
+def write_prediction(folder: Path, history: History, meta: dict) -> None:
     """A reduced-model history as the FE writes one (``timeseries.csv``) plus ``meta.json``;
     the meta last, so a folder with a meta is complete."""
-    write_timeseries(folder / "timeseries.csv", res)
+    history.to_csv(folder / "timeseries.csv")
     write_json(folder / "meta.json", meta)
 
 
@@ -65,70 +66,67 @@ def _up_to_date(folder: Path, key: str, value: str) -> bool:
     return meta.get(key) == value and (folder / "timeseries.csv").is_file()
 
 
-def _solve(model, name: str) -> dict:
+def _solve(model, name: str):
     return require_converged(model.solve(name), name)
 
 
-def _train(fom, snaps, settings, log):
-    return fit(fom, snaps, modes=int(settings["modes"]), ecsw_rtol=float(settings["ecsw_rtol"]),
-               normalize=bool(settings["normalize"]), log=log)
-
-
-def rom_stage(out: Path, cfg: dict, log=print, cv: bool = True) -> dict:
+def rom_stage(out: Path, cfg: dict, cv: bool = True) -> dict:
     """Train (unless up to date), predict every FE profile, time, cross-validate; returns
     headline numbers: ``held_out_worst`` and ``cv_worst`` (quantity -> worst error),
-    ``speedup``, ``paths``."""
+    ``speedup``, ``rom`` (the model file)."""
     out = Path(out)
     fom = build_model(cfg)
-    settings = rom_settings(cfg)
+    settings = RomSettings.from_config(cfg)
     names = [n for n in PROFILE_NAMES if (out / "fe" / n / "snapshots.npz").is_file()]
     if not names:
         raise ValueError(f"no FE results under {out / 'fe'}: run `pennate fe --out {out}`")
-    training = [n for n in settings["training"] if n in names]
-    if len(training) < len(settings["training"]):
-        missing = sorted(set(settings["training"]) - set(names))
+    missing = sorted(set(settings.training) - set(names))
+    if missing:
         raise ValueError(f"the training profiles {missing} have no FE results under "
                          f"{out / 'fe'}")
     snaps = dict(zip(names, fe_results(fom, out, names), strict=True))
     path = rom_path(out)
-    key = settings_key(fom, settings, training)
+    key = settings_key(fom, settings, settings.training)
     if path.is_file() and read_meta(path).get("settings_key") == key:
-        log(f"reduced model {path} is up to date")
+        log.info(f"reduced model {path} is up to date")
     else:
-        log(f"training the reduced model on {', '.join(training)}")
-        reductor, meta = _train(fom, [snaps[n] for n in training], settings, log)
+        log.info(f"training the reduced model on {', '.join(settings.training)}")
+        reductor, meta = fit(fom, [snaps[n] for n in settings.training], settings)
         path.parent.mkdir(parents=True, exist_ok=True)
         save_reductor(path, reductor, settings_key=key, **meta)
-    rid = file_id(path)
-    reductor = load_reductor(path, fom)
-    info = read_meta(path)
-    model = reductor.reduce()
-    errors, first = {}, None
-    t0 = time.perf_counter()
-    for k, name in enumerate(names):
-        folder = out / "rom" / name
-        if not _up_to_date(folder, "rom_id", rid):
-            t1 = time.perf_counter()
-            res = _solve(model, name)
-            first = time.perf_counter() - t1 if first is None else first
-            write_prediction(folder, res, {
-                "profile": {"name": name}, "held_out": name not in training,
-                "wall_s": res["wall_s"], "modes": info["n_modes"],
-                "sampled": info["n_sampled"], "iterations": int(res["iterations"].sum()),
-                "rom_id": rid})
-        errors[name] = _errors(folder, snaps[name])
-        log(f"  [{k + 1}/{len(names)}] reduced model on {name}: force error "
-            f"{errors[name]['force']:.2%}  ({time.perf_counter() - t0:.0f} s elapsed)")
-    speed = _speed(out, fom, model, names, rid, first, log)
-    cv_errors = _cross_validate(out, fom, snaps, settings, log) if cv else {}
-    held = [n for n in names if n not in training]
+    model = load_reductor(path, fom).reduce()
+    errors, first = _predict_all(out, model, snaps, settings, path)
+    speed = _speed(out, fom, model, names, file_id(path), first)
+    cv_errors = _cross_validate(out, fom, snaps, settings) if cv else {}
+    held = [n for n in names if n not in settings.training]
     return {"held_out_worst": _worst(errors, held), "cv_worst": _worst(cv_errors, names)
             if cv_errors else None, "speedup": speed.get("speedup"), "rom": str(path)}
 
 
+def _predict_all(out: Path, model, snaps: dict, settings: RomSettings, path: Path):
+    """The default model's prediction of every profile with FE results (skipped when up to
+    date): ``(errors by profile, wall time of this process's first solve or None)``."""
+    rid, info = file_id(path), read_meta(path)
+    errors, first = {}, None
+    with Progress(len(snaps), "reduced model") as bar:
+        for name, snap in snaps.items():
+            folder = out / "rom" / name
+            if not _up_to_date(folder, "rom_id", rid):
+                sol = _solve(model, name)
+                first = sol.wall_s if first is None else first
+                write_prediction(folder, sol.history, {
+                    "profile": {"name": name}, "held_out": name not in settings.training,
+                    "wall_s": sol.wall_s, "modes": info["n_modes"],
+                    "sampled": info["n_sampled"], "iterations": int(sol.iterations.sum()),
+                    "rom_id": rid})
+            errors[name] = _errors(folder, snap)
+            bar.advance(f"{name}: force error {errors[name]['force']:.2%}")
+    return errors, first
+
+
 def _errors(folder: Path, snap) -> dict:
     """Worst error per quantity of the prediction in ``folder`` against the FE ``snap``."""
-    return summary(output_errors(read_columns(folder / "timeseries.csv"), snap.series))
+    return summary(output_errors(History.from_csv(folder / "timeseries.csv"), snap.history))
 
 
 def _worst(errors: dict, names) -> dict | None:
@@ -138,7 +136,7 @@ def _worst(errors: dict, names) -> dict | None:
     return {q: max(errors[n][q] for n in names) for q in TARGETS}
 
 
-def _speed(out: Path, fom, model, names, rid: str, first: float | None, log) -> dict:
+def _speed(out: Path, fom, model, names, rid: str, first: float | None) -> dict:
     """FE and reduced model on the same profile, one after the other in this process;
     ``first``: the wall time of this process's first reduced solve (compilation or loading
     it from the disk cache, plus the solve)."""
@@ -146,40 +144,38 @@ def _speed(out: Path, fom, model, names, rid: str, first: float | None, log) -> 
     old = read_json(dest) or {}
     if old.get("rom_id") == rid:
         return old
-    name = HELD_OUT_PROFILE if HELD_OUT_PROFILE in names else names[-1]
-    log(f"timing the FE and the reduced model on {name}")
+    name = TIMED_PROFILE if TIMED_PROFILE in names else names[-1]
+    log.info(f"timing the FE and the reduced model on {name}")
     fe_s = min(fe_snapshots(fom, name).wall_s for _ in range(2))  # the first loads kernels
-    rom_s = min(model.solve(name)["wall_s"] for _ in range(3))
+    rom_s = min(model.solve(name).wall_s for _ in range(3))
     speed = {"profile": name, "fe_s": float(fe_s), "rom_s": float(rom_s),
              "speedup": float(fe_s / rom_s), "rom_id": rid,
              "compile_s": None if first is None else float(first - rom_s)}
     write_json(dest, speed)
-    log(f"  FE {fe_s:.2f} s, reduced {rom_s * 1e3:.0f} ms per profile: "
-        f"{speed['speedup']:.0f}x")
+    log.info(f"  FE {fe_s:.2f} s, reduced {rom_s * 1e3:.0f} ms per profile: "
+             f"{speed['speedup']:.0f}x")
     return speed
 
 
-def _cross_validate(out: Path, fom, snaps: dict, settings: dict, log) -> dict:
+def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings) -> dict:
     """Leave-one-out over the profiles with FE results: each predicted by a reduced model
-    trained on all the others (same modes and ECSW tolerance)."""
+    trained on all the others (same settings)."""
     names = list(snaps)
     errors = {}
-    t0 = time.perf_counter()
-    for k, (train_idx, test_idx) in enumerate(LeaveOneOut().split(names)):
-        name = names[test_idx[0]]
-        training = [names[i] for i in train_idx]
-        folder = out / "rom" / "cv" / name
-        key = settings_key(fom, settings, training)
-        if not _up_to_date(folder, "settings_key", key):
-            reductor, meta = _train(fom, [snaps[n] for n in training], settings,
-                                    log=lambda *a: None)
-            res = _solve(reductor.reduce(bucket=CV_BUCKET), name)
-            write_prediction(folder, res, {
-                "profile": {"name": name}, "held_out": True, "training": training,
-                "modes": meta["modes"], "sampled": int(np.count_nonzero(reductor.weights)),
-                "ecsw_residual": meta["ecsw_residual"], "wall_s": res["wall_s"],
-                "settings_key": key})
-        errors[name] = _errors(folder, snaps[name])
-        log(f"  cross-validation [{k + 1}/{len(names)}] {name} held out: force error "
-            f"{errors[name]['force']:.2%}  ({time.perf_counter() - t0:.0f} s elapsed)")
+    with Progress(len(names), "cross-validation") as bar:
+        for train_idx, test_idx in LeaveOneOut().split(names):
+            name = names[test_idx[0]]
+            training = [names[i] for i in train_idx]
+            folder = out / "rom" / "cv" / name
+            key = settings_key(fom, settings, training)
+            if not _up_to_date(folder, "settings_key", key):
+                reductor, meta = fit(fom, [snaps[n] for n in training], settings, quiet=True)
+                sol = _solve(reductor.reduce(bucket=CV_BUCKET), name)
+                write_prediction(folder, sol.history, {
+                    "profile": {"name": name}, "held_out": True, "training": training,
+                    "modes": meta["modes"], "sampled": int(np.count_nonzero(reductor.weights)),
+                    "ecsw_residual": meta["ecsw_residual"], "wall_s": sol.wall_s,
+                    "settings_key": key})
+            errors[name] = _errors(folder, snaps[name])
+            bar.advance(f"{name} held out: force error {errors[name]['force']:.2%}")
     return errors

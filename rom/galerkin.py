@@ -11,7 +11,7 @@ internal force and tangent are sums over a set of elements :math:`\mathcal E` wi
 :math:`\Phi_e` (8, r) being the rows of :math:`\Phi` at the element's dofs. Every element
 :math:`w_e = 1` is the plain Galerkin model. Elements with :math:`w_e = 0` are evaluated only
 for their internal states and outputs (the support elements give the reaction force, the RoI
-elements the pressure and strains), as MODEL.md's notes ask.
+elements the pressure and strains), as fullfe/MODEL.md's notes ask.
 
 Newton uses only the elements with a positive weight (they come first in each group); one
 stress update of every evaluated element per step (:func:`outputs`) advances the internal

@@ -1,8 +1,9 @@
 """Save and load a trained reduced model: basis, ECSW weights and their provenance.
 
 One ``.npz`` file holds the arrays and a JSON ``meta`` string: the full model's configuration
-hash (a reduced model is only valid for the configuration it was trained on), the package
-version, and whatever the caller records (training profiles, POD product, ECSW residual...).
+and its hash (a reduced model is only valid for the configuration it was trained on), the
+package versions, and whatever the caller records (training profiles, settings, ECSW
+residual...). :func:`load_rom` rebuilds the reduced model from the file alone.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def package_versions() -> dict[str, str]:
 def save_reductor(path: str | Path, reductor: GalerkinReductor, **meta) -> Path:
     """Write ``reductor``'s basis and weights with metadata to ``path`` (.npz)."""
     path = Path(path)
-    info = {"format": FORMAT, "config_hash": reductor.fom.hash, "version": __version__,
+    info = {"format": FORMAT, "config_hash": reductor.fom.hash, "config": reductor.fom.cfg,
+            "version": __version__,
             "packages": package_versions(),
             "n_modes": int(reductor.basis.shape[1]),
             "n_sampled": int(np.count_nonzero(reductor.weights)), **meta}
@@ -77,3 +79,22 @@ def load_reductor(path: str | Path, fom: MuscleModel) -> GalerkinReductor:
         raise ValueError(f"'{path}' was trained on configuration {meta['config_hash']}, but the "
                          f"model's is {fom.hash}: retrain it (pennate rom train)")
     return GalerkinReductor(fom, basis, weights)
+
+
+def load_rom(path: str | Path):
+    """The reduced model of a ROM file (or of an output folder's ``rom/rom.npz``), on the
+    full model of the configuration recorded in it: ``rom = load_rom("out")``."""
+    from fullfe.model import build_model
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "rom" / "rom.npz"
+    if not path.is_file():
+        raise ValueError(f"reduced model file '{path}' does not exist: run `pennate rom train` "
+                         f"or `pennate reproduce` first")
+    cfg = read_meta(path).get("config")
+    if not isinstance(cfg, dict):
+        raise ValueError(f"'{path}' records no configuration: load it with "
+                         f"load_reductor(path, build_model(cfg)) and the configuration it was "
+                         f"trained on")
+    return load_reductor(path, build_model(cfg)).reduce()

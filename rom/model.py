@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import jax.numpy as jnp
 import numpy as np
 
-from fullfe.outputs import QUANTITIES, point_quantities
+from fullfe.history import QUANTITIES, History, roi_column
+from fullfe.outputs import point_quantities
 from fullfe.profiles import get_profile
 
 from .dynamics import solve, solve_batch
@@ -31,6 +33,23 @@ def activation_history(mu, times: np.ndarray) -> np.ndarray:
     return a
 
 
+@dataclass(frozen=True, eq=False)
+class ReducedSolution:
+    """One reduced solve: the outputs as a :class:`~fullfe.history.History`, and beside them
+    the reduced coordinates ``q`` (nt, r), the Newton evaluations per step, whether each
+    step converged (False from a failed step on) and the wall time (after compilation)."""
+
+    history: History
+    q: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    wall_s: float
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(self.converged))
+
+
 class ReducedModel:
     """A reduced operator with its time grid and the RoI sampling of the full model."""
 
@@ -44,17 +63,16 @@ class ReducedModel:
     def n_modes(self) -> int:
         return self.op.n_modes
 
-    def solve(self, mu) -> dict:
-        """Outputs of one profile ``mu``: ``force`` (nt,), ``<RoI>_<quantity>`` (nt,), ``q``,
-        ``iterations``, ``converged`` and ``wall_s`` (after compilation, if compiled)."""
+    def solve(self, mu) -> ReducedSolution:
+        """The outputs of one profile ``mu`` (a name, spec, :class:`Profile`, callable or
+        activation values on the model's time grid)."""
         a = activation_history(mu, self.times)
         t0 = time.perf_counter()
         out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control)
         out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
-        wall = time.perf_counter() - t0
-        return self._finish(out, a, wall)
+        return self._finish(out, a, time.perf_counter() - t0)
 
-    def solve_exported(self, mu) -> dict:
+    def solve_exported(self, mu) -> ReducedSolution:
         """As :meth:`solve`, through the solve exported to the compilation cache folder
         (:mod:`rom.aot`): a new process skips tracing it (what a CLI query wants). Falls
         back to :meth:`solve` without a cache folder."""
@@ -69,7 +87,7 @@ class ReducedModel:
         out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
         return self._finish(out, a, time.perf_counter() - t0)
 
-    def solve_many(self, mus, batch_size: int | None = None) -> list[dict]:
+    def solve_many(self, mus, batch_size: int | None = None) -> list[ReducedSolution]:
         """Outputs of several profiles in one call: ``batch_size`` of them vmapped at a time
         (``None``: one after the other inside the call, fastest on a CPU)."""
         A = np.stack([activation_history(m, self.times) for m in mus])
@@ -86,15 +104,21 @@ class ReducedModel:
             res.append(self._finish(one, A[i], wall / len(mus)))
         return res
 
-    def _finish(self, out: dict, a: np.ndarray, wall: float) -> dict:
-        Fb, S, S_vol = (np.asarray(x) for x in out["fields"][self.belly])
+    def roi_outputs(self, fields) -> dict[str, np.ndarray]:
+        """The RoI columns from the belly's RoI-element fields (F-bar, S, S_vol), each
+        (nt, m, q, ...), averaged by the full model's :class:`~fullfe.outputs.Sampler`."""
+        Fb, S, S_vol = (np.asarray(x) for x in fields)
         with np.errstate(invalid="ignore"):  # the steps after a failed one are inf
             qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m, q) each
-        res = {"times": self.times, "activation": a, "force": out["force"], "q": out["q"],
-               "iterations": out["iterations"], "converged": out["converged"], "wall_s": wall}
-        for name, (e, q, w) in self.sampler.roi_index.items():
-            order = np.argsort(self.roi_rows)
-            rows = order[np.searchsorted(self.roi_rows, e, sorter=order)]
-            for k in QUANTITIES:
-                res[f"{name}_{k}"] = np.sum(qp[k][:, rows, q] * w, axis=-1)
-        return res
+        n_belly = self.sampler.wdet.shape[0]
+        full = {}
+        for k, v in qp.items():
+            full[k] = np.full(v.shape[:1] + (n_belly,) + v.shape[2:], np.nan)
+            full[k][:, self.roi_rows] = v
+        means = self.sampler.rois(full)
+        return {roi_column(r, q): means[r][q] for r in means for q in QUANTITIES}
+
+    def _finish(self, out: dict, a: np.ndarray, wall: float) -> ReducedSolution:
+        history = History(self.times, a, out["force"],
+                          self.roi_outputs(out["fields"][self.belly]))
+        return ReducedSolution(history, out["q"], out["iterations"], out["converged"], wall)

@@ -20,6 +20,7 @@ from fullfe.outputs import build_sampler
 
 from .galerkin import DEFAULT_CONTROL, GroupOperator, NewtonControl, ReducedOperator
 from .model import ReducedModel
+from .settings import RomSettings
 
 
 def with_rate_lag(material, lag: float):
@@ -52,7 +53,7 @@ class GalerkinReductor:
         self.groups = self.problem.groups()
         self.belly = next(i for i, g in enumerate(self.groups) if "belly" in g.name)
         self.sampler = build_sampler(self.problem.mesh, fom.geometry,
-                                     self.groups[self.belly].elements)
+                                     self.groups[self.belly].elements, fom.sites)
 
     def reconstruct(self, q: np.ndarray) -> np.ndarray:
         """Nodal displacements (..., n_nodes, 2) of reduced coordinates ``q`` (..., r)."""
@@ -94,14 +95,14 @@ class GalerkinReductor:
     def reduce(self, control: NewtonControl | None = None,
                rate_lag: float | None = None, bucket: int = 8) -> ReducedModel:
         """The reduced model. ``control`` and ``rate_lag`` (the lag of the fibre stretch rate,
-        s) default to the configuration's ``[rom]`` table; ``bucket``: the evaluated elements
-        are padded (weight 0) to a multiple of it, so that models of similar size (e.g. the
-        folds of a cross-validation) share one JIT compilation."""
-        rom_cfg = self.fom.cfg.get("rom", {})
+        s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
+        ``bucket``: the evaluated elements are padded (weight 0) to a multiple of it, so that
+        models of similar size (e.g. the folds of a cross-validation) share one JIT
+        compilation."""
+        settings = RomSettings.from_config(self.fom.cfg)
         if control is None:
-            control = DEFAULT_CONTROL._replace(xtol=float(rom_cfg.get("xtol",
-                                                                     DEFAULT_CONTROL.xtol)))
-        lag = float(rom_cfg.get("rate_lag", 0.0) if rate_lag is None else rate_lag)
+            control = DEFAULT_CONTROL._replace(xtol=settings.xtol)
+        lag = float(settings.rate_lag if rate_lag is None else rate_lag)
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")
         dNdX, wdet = quad_geometry(self.problem.mesh)

@@ -2,36 +2,34 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fullfe.io import read_columns, read_json
+from fullfe.history import History
+from fullfe.io import read_json
 from fullfe.model import MuscleModel
 from fullfe.profiles import get_profile
-from fullfe.run import TIMESERIES_COLUMNS, run_profile
-
-TRAINING_PROFILES = ("L_A0.1", "L_A1.0", "NL5_A0.5", "NL10_A0.1", "NL10_A1.0", "NL10_A0.5")
-"""Default training set: both ends of A0, the three families (MODEL.md's coarse study)."""
-
-HELD_OUT_PROFILE = "NL10_A0.3"
+from fullfe.run import run_profile
 
 
 @dataclass
 class Snapshots:
-    """One full-model history: ``u`` (nt, n_nodes, 2) and the outputs by column name."""
+    """One full-model history: displacements ``u`` (nt, n_nodes, 2) and its outputs."""
 
     name: str
-    times: np.ndarray
-    activation: np.ndarray
     u: np.ndarray
-    series: dict = field(default_factory=dict)  # 'force', '<RoI>_<quantity>' -> (nt,)
+    history: History
     wall_s: float = float("nan")
 
     @property
-    def force(self) -> np.ndarray:
-        return self.series["force"]
+    def times(self) -> np.ndarray:
+        return self.history.times
+
+    @property
+    def activation(self) -> np.ndarray:
+        return self.history.activation
 
 
 def fe_snapshots(fom: MuscleModel, profile) -> Snapshots:
@@ -40,10 +38,7 @@ def fe_snapshots(fom: MuscleModel, profile) -> Snapshots:
     prof = get_profile(profile, duration=T) if isinstance(profile, str) else profile
     rec: dict = {}
     summary = run_profile(fom, prof, recorder=rec)
-    rows = np.asarray(rec["recorder"].rows, dtype=float)
-    series = {c: rows[:, i] for i, c in enumerate(TIMESERIES_COLUMNS) if c not in ("t",)}
-    return Snapshots(prof.name, rows[:, 0], rows[:, 1], rec["solution"].u, series,
-                     summary["wall_s"])
+    return Snapshots(prof.name, rec["solution"].u, rec["history"], summary["wall_s"])
 
 
 def load_snapshots(folder: str | Path) -> Snapshots:
@@ -54,10 +49,10 @@ def load_snapshots(folder: str | Path) -> Snapshots:
         raise ValueError(f"'{folder}' holds no snapshots.npz (run the full model with out=...)")
     with np.load(folder / "snapshots.npz", allow_pickle=False) as f:
         times, activation, u, force = f["times"], f["activation"], f["u"], f["force"]
-    series = {c: v for c, v in read_columns(folder / "timeseries.csv").items() if c != "t"}
-    series["force"] = force
+    csv = History.from_csv(folder / "timeseries.csv")
+    history = History(times, activation, force, csv.roi)
     wall = (read_json(folder / "meta.json") or {}).get("wall_s", np.nan)
-    return Snapshots(folder.name, times, activation, u, series, float(wall))
+    return Snapshots(folder.name, u, history, float(wall))
 
 
 def snapshot_matrix(snaps: list[Snapshots], free: np.ndarray, normalize: bool = False):

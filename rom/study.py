@@ -1,6 +1,6 @@
 """Accuracy and speed of the reduced model against the full one on held-out profiles.
 
-Run, e.g. (the coarse model of MODEL.md's notes: 212 elements, 50 steps)::
+Run, e.g. (the coarse model of fullfe/MODEL.md's notes: 212 elements, 50 steps)::
 
     python -m rom.study --mesh 8,16,2 --steps 50 --modes 8,20 --out study.json
 
@@ -24,18 +24,21 @@ from fullfe.profiles import PROFILE_NAMES
 from .ecsw import ecsw_weights
 from .errors import output_errors as errors_by_output
 from .errors import summary
+from .evaluate import TIMED_PROFILE
 from .pod import pod
 from .products import energy_product, mass_product
 from .reductor import GalerkinReductor
-from .snapshots import HELD_OUT_PROFILE, TRAINING_PROFILES, fe_snapshots, snapshot_matrix
+from .settings import RomSettings
+from .snapshots import fe_snapshots, snapshot_matrix
 
 ERROR_GROUPS = {"force": ("force",), "p": ("p",), "p_hyd": ("p_hyd",),
                 "strain": ("e1", "e3", "gmax", "evol")}
 
 
-def output_errors(rom: dict, fe) -> dict[str, float]:
-    """Worst relative errors of the force, the pressures and the strains (over the RoIs)."""
-    worst = summary(errors_by_output(rom, fe.series))
+def output_errors(sol, fe) -> dict[str, float]:
+    """Worst relative errors of the force, the pressures and the strains (over the RoIs) of
+    a reduced solution against FE snapshots."""
+    worst = summary(errors_by_output(sol.history, fe.history))
     return {name: max(worst[q] for q in qs) for name, qs in ERROR_GROUPS.items()}
 
 
@@ -50,7 +53,7 @@ def timed_solve(rom, profile, repeat: int = 2) -> tuple[dict, float]:
     best = np.inf
     for _ in range(repeat):
         out = rom.solve(profile)
-        best = min(best, out["wall_s"])
+        best = min(best, out.wall_s)
     return out, float(best)
 
 
@@ -62,14 +65,18 @@ def batch_timing(rom, profiles=PROFILE_NAMES) -> dict:
     outs = rom.solve_many(list(profiles))
     wall = time.perf_counter() - t0
     return {"profiles": len(profiles), "per_profile_s": wall / len(profiles),
-            "converged": bool(all(o["converged"].all() for o in outs))}
+            "converged": bool(all(o.all_converged for o in outs))}
 
 
-def accuracy_study(fom, train=TRAINING_PROFILES, test=(HELD_OUT_PROFILE,), modes=(8, 20),
-                   ecsw_rtol: float | None = 1e-4, product: str = "euclidean",
+def accuracy_study(fom, train=None, test=(TIMED_PROFILE,), modes=(8, 20),
+                   ecsw_rtol: float | None = None, product: str = "euclidean",
                    batch: bool = True, normalize: bool = False) -> dict:
-    """POD-Galerkin (and ECSW) errors on ``test`` profiles for each basis size in ``modes``."""
+    """POD-Galerkin (and ECSW) errors on ``test`` profiles for each basis size in ``modes``;
+    ``train`` defaults to the configuration's ``[rom] training``."""
     t0 = time.perf_counter()
+    settings = RomSettings.from_config(fom.cfg)
+    train = settings.training if train is None else train
+    ecsw_rtol = settings.ecsw_rtol if ecsw_rtol is None else ecsw_rtol
     train_s = [fe_snapshots(fom, p) for p in train]
     test_s = [fe_snapshots(fom, p) for p in test]
     fe_time = float(np.mean([s.wall_s for s in train_s + test_s]))
@@ -80,7 +87,7 @@ def accuracy_study(fom, train=TRAINING_PROFILES, test=(HELD_OUT_PROFILE,), modes
     for r in modes:
         basis = basis_all[:, :r]
         variants = [("galerkin", None, {})]
-        if ecsw_rtol is not None:
+        if ecsw_rtol > 0:
             w, info = ecsw_weights(GalerkinReductor(fom, basis), train_s, ecsw_rtol)
             variants.append(("ecsw", w, info))
         for name, w, info in variants:
@@ -90,7 +97,7 @@ def accuracy_study(fom, train=TRAINING_PROFILES, test=(HELD_OUT_PROFILE,), modes
                 out, wall = timed_solve(rom, fe.name)
                 row = {"modes": int(r), "hyper": name, "profile": fe.name,
                        "evaluated": int(sum(g.weight.shape[0] for g in rom.op.groups)),
-                       "converged": bool(out["converged"].all()), "rom_s": wall,
+                       "converged": out.all_converged, "rom_s": wall,
                        "fe_s": fe.wall_s, **output_errors(out, fe)}
                 if info:
                     row.update(sampled=int(info["sampled"].size),
@@ -114,8 +121,9 @@ def main(argv=None):
     ap.add_argument("--mesh", default="4,8,1", help="n_fibre,n_along,n_strip")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--modes", default="8,20")
-    ap.add_argument("--test", default=HELD_OUT_PROFILE, help="comma-separated profiles")
-    ap.add_argument("--ecsw-rtol", type=float, default=1e-4, help="<= 0: no ECSW")
+    ap.add_argument("--test", default=TIMED_PROFILE, help="comma-separated profiles")
+    ap.add_argument("--ecsw-rtol", type=float, default=None,
+                    help="default: the configuration's; <= 0: no ECSW")
     ap.add_argument("--product", default="euclidean", choices=["euclidean", "mass", "energy"])
     ap.add_argument("--normalize", action="store_true", help="unit-norm snapshots in the POD")
     ap.add_argument("--no-batch", action="store_true", help="skip the vmapped timing")
@@ -127,7 +135,7 @@ def main(argv=None):
                                   time={"steps": args.steps}))
     res = accuracy_study(fom, test=tuple(args.test.split(",")),
                          modes=tuple(int(m) for m in args.modes.split(",")),
-                         ecsw_rtol=args.ecsw_rtol if args.ecsw_rtol > 0 else None,
+                         ecsw_rtol=args.ecsw_rtol,
                          product=args.product, batch=not args.no_batch,
                          normalize=args.normalize)
     if args.out:

@@ -1,15 +1,35 @@
+import contextlib
+import io
+
 import pytest
 
 from fullfe import enable_compilation_cache
 
-enable_compilation_cache()
+from .helpers import coarse_config
 
-COARSE = {"mesh": {"n_fibre": 4, "n_along": 8, "n_strip": 1}, "time": {"steps": 10}}
+enable_compilation_cache()
 
 
 @pytest.fixture(scope="session")
 def coarse_cfg():
     """A coarse muscle model: 32 belly elements, 10 steps (fast)."""
-    from fullfe.config import load_config
+    return coarse_config(steps=10)
 
-    return load_config(**COARSE)
+
+E2E_PROFILES = "L_A0.5,NL10_A0.5,NL10_A0.1"
+
+
+@pytest.fixture(scope="session")
+def e2e(tmp_path_factory):
+    """`pennate reproduce` end to end on a coarse model (8 steps, three profiles, a reduced
+    model of 8 modes on two of them): ``(out folder, stdout)``. Shared by the tests of the
+    pipeline, the report in a browser and the README's reduced-model example."""
+    from analysis.reproduce import reproduce
+
+    out = tmp_path_factory.mktemp("e2e") / "out"
+    cfg = coarse_config(steps=8, rom={"training": ["L_A0.5", "NL10_A0.1"], "modes": 8})
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        status = reproduce(out, cfg, profiles=E2E_PROFILES, jobs=1)
+    assert status == 0
+    return out, stdout.getvalue()

@@ -21,18 +21,12 @@ from analysis.correlations import (
 from analysis.figures import fig1_model, fig2_fibre, fig3_force
 from analysis.figures_lines import line_figure
 from analysis.figures_pairs import pairs_figure, rs_matrix
-from analysis.results import (
-    LINE_NAMES,
-    Lines,
-    Result,
-    load_all,
-    load_result,
-    profile_name,
-    read_lines,
-)
+from analysis.results import Lines, Result, load_all, load_result, read_lines
 from analysis.style import save
-from fullfe.outputs import QUANTITIES, ROIS
+from fullfe.history import LINE_NAMES, QUANTITIES, ROI_NAMES, History, roi_column
 from fullfe.profiles import PROFILE_NAMES, get_profile
+
+from .helpers import coarse_config
 
 T = np.linspace(0.0, 1.0, 21)
 
@@ -41,9 +35,8 @@ def synthetic(name, roi_fn, force=None, line_p=None, source="fe", t=T) -> Result
     """A Result for profile ``name`` whose RoI series are ``roi_fn(roi, q, t, a, prof)``."""
     prof = get_profile(name)
     a = prof(t)
-    roi = {
-        (r, q): np.asarray(roi_fn(r, q, t, a, prof), dtype=float) for r in ROIS for q in QUANTITIES
-    }
+    roi = {roi_column(r, q): np.asarray(roi_fn(r, q, t, a, prof), dtype=float)
+           for r in ROI_NAMES for q in QUANTITIES}
     f = a.copy() if force is None else force(t, a, prof)
     frac = np.linspace(0.0, 1.0, 51)
     dist = {ln: 3.0 * frac for ln in LINE_NAMES}
@@ -55,11 +48,11 @@ def synthetic(name, roi_fn, force=None, line_p=None, source="fe", t=T) -> Result
             vals[(ln, q)] = np.outer(a, shape)
     lines = Lines(t, dist, vals)
     meta = {"profile": {"name": name, "A0": prof.A0}}
-    return Result(name, source, t, a, f, roi, meta, lambda: lines)
+    return Result(name, source, History(t, a, f, roi), meta, lambda: lines)
 
 
 def proportional(roi, q, t, a, prof):
-    return 0.01 * a * (1 + 0.01 * "ABCDE".index(roi))
+    return 0.01 * a * (1 + 0.01 * ROI_NAMES.index(roi))
 
 
 def synthetic_set(roi_fn=proportional, **kw) -> dict[str, Result]:
@@ -87,7 +80,7 @@ def test_rows_exclude_t0_and_count_samples():
 
     res = synthetic("L_A0.5", roi_fn)
     rows = {(r.roi, r.pair): r for r in result_rows(res)}
-    assert len(rows) == len(ROIS) * len(PAIRS) == 50
+    assert len(rows) == len(ROI_NAMES) * len(PAIRS) == 50
     assert rows[("A", "force~p")].r_s == pytest.approx(-1.0)
     assert rows[("A", "force~e1")].r_s == pytest.approx(1.0)
     assert all(r.n == T.size - 1 and r.samples == "t>0" for r in rows.values())
@@ -141,14 +134,11 @@ def test_compare_sources():
 @pytest.fixture(scope="module")
 def tiny_out(tmp_path_factory):
     """Two real FE runs on a tiny model (32 belly elements, 10 steps)."""
-    from fullfe.config import load_config
     from fullfe.model import build_model
     from fullfe.run import run_profile
 
     out = tmp_path_factory.mktemp("fe_out")
-    model = build_model(
-        load_config(mesh={"n_fibre": 4, "n_along": 8, "n_strip": 1}, time={"steps": 10})
-    )
+    model = build_model(coarse_config(steps=10))
     for name in ("L_A0.5", "NL10_A0.5"):
         run_profile(model, get_profile(name), out=out)
     return out, model
@@ -160,7 +150,7 @@ def test_load_real_results(tiny_out):
     assert list(res) == ["L_A0.5", "NL10_A0.5"]
     r = res["NL10_A0.5"]
     assert r.source == "fe" and r.family == "NL10" and r.A0 == 0.5
-    assert r.t.shape == r.force.shape == r.roi[("D", "p")].shape == (11,)
+    assert r.t.shape == r.force.shape == r.series("p", "D").shape == (11,)
     assert "lines" not in r.__dict__  # loaded lazily
     assert set(r.lines.distance) == set(LINE_NAMES)
     assert r.lines.values[("L_long", "p")].shape == (11, 51)
@@ -234,7 +224,7 @@ def test_figures_on_real_results(tiny_out, tmp_path):
     for q in ("p", "evol", "e1", "gmax"):
         assert len(_labelled(line_figure(res, q, (0.5,), number=4))) == 4
     fig = pairs_figure(res, 0.5, number=9)
-    assert len(_labelled(fig)) == len(PAIRS) * len(ROIS) + 1
+    assert len(_labelled(fig)) == len(PAIRS) * len(ROI_NAMES) + 1
     paths = save(fig3_force(res), tmp_path / "fig03")
     assert [p.name for p in paths] == ["fig03.png", "fig03.pdf"]
     assert all(p.stat().st_size > 1000 for p in paths)
@@ -306,16 +296,26 @@ def test_claim_5():
     def paper_like(roi, q, t, a, prof):
         if q != "p" or prof.family == "linear":
             return a
-        if roi in "ABC":
+        if prof.k == 10 and roi in "ABC":
             return np.sin(np.pi * t)  # rises then falls: r_s with the force near 0
         m = 0.5 + 0.5 * max(prof.A0 - 0.3, 0.0) / 0.7  # monotone for A0 <= 0.3
         return np.sin(np.pi * m * t)
 
     c = claim_5(synthetic_set(paper_like))
     assert c.verdict == "holds", c.why
-    plain = claim_5(synthetic_set())
+    plain = claim_5(synthetic_set())  # p proportional to the force everywhere
     assert plain.verdict == "partly"
+    failed = {k[:3] for k, ok in plain.checks.items() if not ok}
+    assert failed == {"(a)", "(d)", "(e)"}, plain.why  # k = 10 at A-C, and no weakening
     assert not math.isnan(plain.values["linear_min"])
+
+    def k5_weak(roi, q, t, a, prof):  # the k = 5 family as the k = 10 one: (c) fails alone
+        if q == "p" and prof.k == 5 and roi in "ABC":
+            return np.sin(np.pi * t)
+        return paper_like(roi, q, t, a, prof)
+
+    split = claim_5(synthetic_set(k5_weak))
+    assert [k[:3] for k, ok in split.checks.items() if not ok] == ["(c)"], split.why
 
 
 def test_all_claims_run_on_real_results(tiny_out):
@@ -327,16 +327,10 @@ def test_all_claims_run_on_real_results(tiny_out):
     assert claims[3].verdict == "holds"
 
 
-def test_profile_name():
-    assert profile_name("NL5", 0.3) == "NL5_A0.3" and profile_name("linear", 1) == "L_A1.0"
+def test_table4_name():
+    from fullfe.profiles import table4_family, table4_name
+
+    assert table4_name("NL5", 0.3) == "NL5_A0.3" and table4_name("linear", 1) == "L_A1.0"
+    assert all(table4_name(table4_family(n), get_profile(n).A0) == n for n in PROFILE_NAMES)
     with pytest.raises(ValueError, match="family"):
-        profile_name("NL7", 0.3)
-
-
-def test_pipeline_tables(tiny_out, tmp_path):
-    from analysis.pipeline import analyse
-
-    out, model = tiny_out
-    made = analyse(out, tmp_path / "report", model, figures=False)
-    assert [p.name for p in made["tables"]] == ["correlations.csv", "claims.json"]
-    assert len(read_correlations(made["tables"][0])) == 2 * 50
+        table4_name("NL7", 0.3)

@@ -49,7 +49,7 @@ def test_geometry_and_mesh(coarse_cfg):
 
 def test_sampler_rois_and_lines(model):
     belly = model.mesh.subdomains["belly"]
-    s = build_sampler(model.mesh, model.geometry, belly)
+    s = build_sampler(model.mesh, model.geometry, belly, model.sites)
     for _, (_, _, w) in s.roi_index.items():
         assert w.sum() == pytest.approx(1.0) and np.all(w > 0)
     for d in s.line_distance.values():
@@ -70,7 +70,7 @@ def test_sampler_rois_and_lines(model):
 
 def test_force_sanity(model):
     res = {n: _run(model, n) for n in ("L_A0.1", "L_A0.5", "L_A1.0", "NL10_A1.0")}
-    forces = {n: r[1]["force"] for n, r in res.items()}
+    forces = {n: r[1]["history"].force for n, r in res.items()}
     for n, f in forces.items():
         assert f[0] == pytest.approx(0.0, abs=1e-9), n  # zero at t = 0
         assert res[n][0]["equilibrium_imbalance_N"] < 1e-8  # top and bottom reactions balance
@@ -88,12 +88,12 @@ def test_path_independent_without_viscosity(coarse_cfg):
     a1 = float(0.5 * -np.expm1(-10.0))  # NL10_A0.5 reaches A0 (1 - e^-10) at t = 1
     _, nl = _run(m, "NL10_A0.5")
     _, lin = _run(m, f"linear:A0={a1!r}")
-    assert nl["force"][-1] > 0.1
-    assert lin["force"][-1] == pytest.approx(nl["force"][-1], rel=1e-8)
+    assert nl["history"].force[-1] > 0.1
+    assert lin["history"].force[-1] == pytest.approx(nl["history"].force[-1], rel=1e-8)
     # with viscosity the paths differ measurably (the check above can fail)
     _, visc = _run(build_model(coarse_cfg), "NL10_A0.5")
     _, visc_lin = _run(build_model(coarse_cfg), f"linear:A0={a1!r}")
-    assert abs(visc["force"][-1] / visc_lin["force"][-1] - 1) > 1e-4
+    assert abs(visc["history"].force[-1] / visc_lin["history"].force[-1] - 1) > 1e-4
 
 
 def test_bad_configuration():
@@ -105,3 +105,19 @@ def test_bad_configuration():
         build_model(load_config(geometry={"strip_width": -0.3}))
     with pytest.raises(ValueError, match="unknown configuration key"):
         load_config(mesh={"n_fiber": 3})
+
+
+def test_falling_activation_from_a_csv_file(model, tmp_path):
+    """A rise-and-fall history given as a CSV file: the force follows it up and down (the
+    viscous matrix makes it lag a little), and the supports stay in balance."""
+    path = tmp_path / "rise_fall.csv"
+    path.write_text("t,a\n0,0\n0.5,0.6\n1.0,0.1\n")
+    prof = get_profile(str(path))
+    summary, rec = _run(model, str(path))
+    h = rec["history"]
+    np.testing.assert_allclose(h.activation, prof(h.times), rtol=0, atol=0)
+    k = int(np.argmax(h.force))
+    assert 0.4 <= h.times[k] <= 0.7  # the peak follows the activation's
+    assert h.force[-1] < 0.5 * h.force[k]  # ... and so does the fall (measured 0.41)
+    assert np.all(np.diff(h.force[h.times > 0.7]) < 0)
+    assert summary["equilibrium_imbalance_N"] < 1e-8

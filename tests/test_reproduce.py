@@ -5,28 +5,24 @@ import json
 
 import pytest
 
-from analysis.reproduce import reproduce
-from fullfe.config import load_config
-
 
 @pytest.fixture(scope="module")
-def out(tmp_path_factory):
-    out = tmp_path_factory.mktemp("repro")
-    cfg = load_config(mesh={"n_fibre": 4, "n_along": 8, "n_strip": 1}, time={"steps": 8},
-                      rom={"training": ["L_A0.5", "NL10_A0.1"], "modes": 8})
-    logs = []
-    status = reproduce(out, cfg, profiles="L_A0.5,NL10_A0.5,NL10_A0.1", jobs=1, log=logs.append)
-    assert status == 0
-    assert any("Report:" in line for line in logs)
-    return out
+def out(e2e):
+    return e2e[0]
+
+
+def test_results_go_to_stdout(e2e):
+    _, stdout = e2e
+    assert "Report:" in stdout and "claim 5:" in stdout and "held-out worst errors" in stdout
 
 
 def test_report_files(out):
     rep = out / "report"
     md = (rep / "report.md").read_text()
     assert "## 2. The paper's findings" in md and "**[choice]**" in md
+    assert md.index("## Summary") < md.index("## Appendix A")  # summary first
     html = (rep / "index.html").read_text()
-    assert html.count("data:image/png;base64,") == 18  # every figure embedded (2 of the ROM)
+    assert html.count("data:image/png;base64,") == 19  # every figure embedded (2 of the ROM)
     assert "<table>" in html
     for n in (1, 2, 3, 4, 8, 16):
         assert (rep / f"fig{n:02d}.png").stat().st_size > 10_000

@@ -12,6 +12,8 @@ from rom.dynamics import Y, rates, solve
 from rom.reductor import GalerkinReductor
 from rom.snapshots import fe_snapshots
 
+from .helpers import rel
+
 PROFILE = "NL10_A0.3"
 
 
@@ -22,26 +24,23 @@ def full_rank(coarse_cfg):
     return fom, fe, GalerkinReductor(fom, np.eye(int((~fom.problem.constrained()).sum())))
 
 
-def _rel(a, b):
-    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
-
-def test_default_lag_reproduces_the_fe_force_to_1e_3(full_rank):
+def test_default_lag_reproduces_the_fe_force(full_rank):
     """The issue's consistency check: all modes, every element, the default lag eps."""
     fom, fe, red = full_rank
     rom = red.reduce().solve(PROFILE)
     assert fom.cfg["rom"]["rate_lag"] > 0
-    assert rom["converged"].all()
-    err = _rel(rom["force"], fe.force)
-    assert 0 < err < 1e-3, err
+    assert rom.all_converged
+    err = rel(rom.history.force, fe.history.force)
+    assert 0 < err < 3e-4, err  # measured 6.4e-5 (README, Verification 10): margin 5x
 
 
 def test_lag_error_is_first_order_in_eps(full_rank):
     """The DAE's only error against the full model is the lag: O(eps) as eps -> 0."""
     _, fe, red = full_rank
-    errs = [_rel(red.reduce(rate_lag=eps).solve(PROFILE)["force"], fe.force)
+    errs = [rel(red.reduce(rate_lag=eps).solve(PROFILE).history.force, fe.history.force)
             for eps in (1e-2, 1e-3)]
-    assert 5 < errs[0] / errs[1] < 20, errs
+    assert 8 < errs[0] / errs[1] < 12.5, errs  # order 0.9 to 1.1 (measured ratio 9.4)
 
 
 def test_a_step_integrates_the_continuous_prony_form(full_rank):
@@ -90,5 +89,19 @@ def test_batched_solve_in_vmap_chunks_equals_single_solves(full_rank):
     many = model.solve_many(names, batch_size=2)  # a chunk of 2 and a remainder of 1
     for name, out in zip(names, many, strict=True):
         one = model.solve(name)
-        np.testing.assert_allclose(out["force"], one["force"], rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(out["C_p"], one["C_p"], rtol=1e-7, atol=1e-10)
+        np.testing.assert_allclose(out.history.force, one.history.force, rtol=1e-9,
+                                   atol=1e-12)
+        np.testing.assert_allclose(out.history["C_p"], one.history["C_p"], rtol=1e-7,
+                                   atol=1e-10)
+
+
+def test_time_step_convergence_is_first_order():
+    """README item 11 in the suite: with every mode and element, the reduced model's force
+    converges at first order in the step (as the FE's backward-difference fibre rate), and at
+    each step count it stays within its lag error of the FE at the same steps."""
+    from rom.convergence import successive_orders
+
+    rows = successive_orders(steps=(10, 20, 40))
+    assert all(r["converged"] for r in rows)
+    assert 0.8 <= rows[-1]["order"] <= 1.3, rows  # measured 1.10 (README: 1.10-1.23)
+    assert max(r["rom_vs_fe"] for r in rows) < 5e-4, rows  # measured 6e-5 to 1e-4

@@ -4,9 +4,12 @@ the full model."""
 import numpy as np
 import pytest
 
+from fullfe.history import ROI_NAMES
 from fullfe.model import build_model
 from rom.reductor import GalerkinReductor
 from rom.snapshots import fe_snapshots
+
+from .helpers import rel
 
 PROFILE = "NL10_A0.3"
 
@@ -20,30 +23,28 @@ def full_rank(coarse_cfg):
     return fe, reductor, reductor.reduce(rate_lag=0.0).solve(PROFILE)
 
 
-def _rel(a, b):
-    return np.max(np.abs(a - b)) / np.max(np.abs(b))
-
 
 def test_full_rank_rom_reproduces_the_fe_force(full_rank):
     fe, _, rom = full_rank
-    assert rom["converged"].all()
-    assert np.max(fe.force) > 0.1  # a real contraction, not a trivial zero
-    assert _rel(rom["force"], fe.force) < 1e-6
+    assert rom.all_converged
+    assert np.max(fe.history.force) > 0.1  # a real contraction, not a trivial zero
+    assert rel(rom.history.force, fe.history.force) < 5e-9  # measured 6.2e-10
 
 
 def test_full_rank_rom_reproduces_displacements_and_roi_outputs(full_rank):
     fe, reductor, rom = full_rank
-    assert _rel(reductor.reconstruct(rom["q"]), fe.u) < 1e-6
-    for roi in "ABCDE":
+    assert rel(reductor.reconstruct(rom.q), fe.u) < 5e-9  # measured 7.7e-10
+    for roi in ROI_NAMES:
         for q in ("p", "p_hyd", "e1", "gmax", "evol"):
-            assert _rel(rom[f"{roi}_{q}"], fe.series[f"{roi}_{q}"]) < 1e-6, (roi, q)
+            # measured at most 4.7e-9 (A, p_hyd): the two Newton tolerances, margin 6x
+            assert rel(rom.history[f"{roi}_{q}"], fe.history[f"{roi}_{q}"]) < 3e-8, (roi, q)
 
 
 def test_reconstruct_is_zero_on_the_supports(full_rank):
     _, reductor, rom = full_rank
-    u = reductor.reconstruct(rom["q"]).reshape(rom["q"].shape[0], -1)
+    u = reductor.reconstruct(rom.q).reshape(rom.q.shape[0], -1)
     assert np.all(u[:, ~reductor.free] == 0.0)
-    np.testing.assert_allclose(reductor.project(reductor.reconstruct(rom["q"])), rom["q"],
+    np.testing.assert_allclose(reductor.project(reductor.reconstruct(rom.q)), rom.q,
                                atol=1e-14)
 
 

@@ -48,9 +48,9 @@ def test_snapshots_load_back_from_a_full_model_run(coarse_cfg, tmp_path):
     mem = fe_snapshots(fom, "NL5_A0.5")
     assert disk.name == "NL5_A0.5"
     np.testing.assert_allclose(disk.u, mem.u, rtol=0, atol=1e-10)  # two FE runs: Newton tol
-    np.testing.assert_allclose(disk.force, mem.force, rtol=1e-8)
+    np.testing.assert_allclose(disk.history.force, mem.history.force, rtol=1e-8)
     for key in ("D_p", "A_e1", "E_gmax"):
-        np.testing.assert_allclose(disk.series[key], mem.series[key], rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(disk.history[key], mem.history[key], rtol=1e-8, atol=1e-12)
     with pytest.raises(ValueError, match="snapshots.npz"):
         load_snapshots(tmp_path)
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from fullfe.history import ROI_COLUMNS
 from fullfe.model import build_model
 from rom.pod import pod
 from rom.products import energy_product, mass_product
@@ -68,16 +69,33 @@ def test_model_products_are_spd_on_free_dofs(coarse_cfg):
         np.testing.assert_allclose(basis.T @ (M @ basis), np.eye(6), atol=1e-10)
 
 
-def test_normalized_snapshot_matrix_has_unit_columns():
+def test_normalized_snapshots_weigh_small_and_large_contractions_alike():
+    """With normalised columns, scaling one history (a contraction ten times larger) changes
+    nothing in the POD: the basis and the singular values stay (why the default normalises),
+    while without normalisation the large history dominates the first mode."""
+    from fullfe.history import History
     from rom.snapshots import Snapshots, snapshot_matrix
 
-    u = np.random.default_rng(4).standard_normal((5, 6, 2))
-    u[0] = 0.0  # the initial state: zero, dropped
-    snap = Snapshots("x", np.arange(5.0), np.zeros(5), u)
+    rng = np.random.default_rng(4)
+    t = np.arange(5.0)
+    h = History(t, np.zeros(5), np.zeros(5), {c: np.zeros(5) for c in ROI_COLUMNS})
+    u = [rng.standard_normal((5, 6, 2)) for _ in range(2)]
+    for x in u:
+        x[0] = 0.0  # the initial state: zero, dropped
     free = np.ones(12, dtype=bool)
     free[:2] = False
-    U = snapshot_matrix([snap], free, normalize=True)
-    assert U.shape == (10, 4)
+
+    def basis(scale, normalize):
+        snaps = [Snapshots("a", u[0], h), Snapshots("b", scale * u[1], h)]
+        U = snapshot_matrix(snaps, free, normalize=normalize)
+        return U, pod(U, modes=3)
+
+    U, (b1, s1) = basis(1.0, True)
+    assert U.shape == (10, 8)
     np.testing.assert_allclose(np.linalg.norm(U, axis=0), 1.0)
-    np.testing.assert_allclose(snapshot_matrix([snap], free)[:, 1:] @ np.diag(
-        1 / np.linalg.norm(u[1:].reshape(4, -1)[:, free], axis=1)), U)
+    _, (b10, s10) = basis(10.0, True)
+    np.testing.assert_allclose(s10, s1, rtol=1e-12)
+    np.testing.assert_allclose(np.abs(b10.T @ b1), np.eye(3), atol=1e-10)
+    _, (raw, _) = basis(10.0, False)
+    big = snapshot_matrix([Snapshots("b", u[1], h)], free)
+    assert np.linalg.norm(big.T @ raw[:, 0]) > 0.9 * np.linalg.norm(big, 2)

@@ -22,16 +22,15 @@ from analysis.rom_compare import (
     agreement,
     check_grid,
     error_rows,
-    outputs,
     quantity_summary,
     spearman_rows,
     worst_case,
 )
 from fullfe.config import config_hash, load_config
+from fullfe.history import LINE_NAMES, QUANTITIES, ROI_NAMES, History, roi_column
 from fullfe.io import write_csv, write_json
-from fullfe.outputs import QUANTITIES, ROIS
 from fullfe.profiles import PROFILE_NAMES, get_profile
-from fullfe.run import LINE_COLUMNS, TIMESERIES_COLUMNS
+from fullfe.run import LINE_COLUMNS
 from rom.errors import TARGETS
 
 T = np.linspace(0.0, 1.0, 21)
@@ -44,16 +43,15 @@ def fe_columns(name: str, t=T) -> dict[str, np.ndarray]:
     """Smooth, increasing, distinct histories of every output of one profile."""
     a = get_profile(name)(t)
     cols = {"t": t, "activation": a, "force": 12.0 * a * (1 + 0.1 * t)}
-    for i, r in enumerate(ROIS):
+    for i, r in enumerate(ROI_NAMES):
         for q in QUANTITIES:
             base = 1.0 if q == "stretch" else 0.0
-            cols[f"{r}_{q}"] = base + SCALE[q] * a ** (1 + 0.1 * i) * (1 + 0.2 * t)
+            cols[roi_column(r, q)] = base + SCALE[q] * a ** (1 + 0.1 * i) * (1 + 0.2 * t)
     return cols
 
 
 def write_timeseries(folder, cols) -> None:
-    rows = np.column_stack([cols[c] for c in TIMESERIES_COLUMNS])
-    write_csv(folder / "timeseries.csv", TIMESERIES_COLUMNS, rows.tolist())
+    History.from_columns(cols).to_csv(folder / "timeseries.csv")
 
 
 def write_fe(out, name: str, cfg) -> None:
@@ -64,7 +62,7 @@ def write_fe(out, name: str, cfg) -> None:
     shape = -0.5 + 3.0 * np.sin(np.pi * dist / 3.0)
     rows = [[t, ln, d] + [a * (s if q == "p" else 1 + 0.05 * s) for q in QUANTITIES]
             for t, a in zip(T, cols["activation"], strict=True)
-            for ln in ("L1", "L2", "L_long", "L_short") for d, s in zip(dist, shape, strict=True)]
+            for ln in LINE_NAMES for d, s in zip(dist, shape, strict=True)]
     write_csv(folder / "lines.csv", LINE_COLUMNS, rows)
     prof = get_profile(name)
     write_json(folder / "meta.json", {
@@ -85,7 +83,7 @@ def write_rom(folder, name: str, cols, held_out: bool, cv: bool = False) -> None
 
 def write_rom_file(path) -> None:
     meta = {"format": "pennate-rom/1", "training_profiles": TRAINING, "n_modes": 12,
-            "n_sampled": 40, "ecsw_residual": 8.5e-5, "ecsw_rtol": 1e-4,
+            "n_sampled": 40, "ecsw_residual": 8.5e-5, "settings": {"ecsw_rtol": 1e-4},
             "singular_values": list(np.logspace(2, -6, 40)),
             "config_hash": "0123456789abcdef", "envelope": {"A0": 1.0, "rate": 3.0}}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -116,11 +114,10 @@ def rom_copy(fe, changes=None, source="rom", held=("NL10_A0.3",)):
     """Reduced-model results equal to the FE's but for ``changes[name](cols) -> cols``."""
     out = {}
     for name, res in fe.items():
-        cols = dict(outputs(res))
+        cols = dict(res.history)
         if changes and name in changes:
             cols = changes[name](cols)
-        roi = {(r, q): np.asarray(cols[f"{r}_{q}"]) for r in ROIS for q in QUANTITIES}
-        out[name] = replace(res, source=source, force=np.asarray(cols["force"]), roi=roi,
+        out[name] = replace(res, source=source, history=History.from_columns(cols),
                             meta={"held_out": name in held}, lines_loader=None)
     return out
 
@@ -165,10 +162,12 @@ def test_worst_case_names_the_profile_and_why(fe):
 def test_mismatched_time_grid_raises_naming_the_profile(fe):
     rom = rom_copy(fe)
     res = fe["NL5_A0.7"]
-    rom["NL5_A0.7"] = replace(rom["NL5_A0.7"], t=res.t * 1.01)
+    rom["NL5_A0.7"] = replace(rom["NL5_A0.7"], history=History.from_columns(
+        {**res.history, "t": res.t * 1.01}))
     with pytest.raises(ValueError, match="NL5_A0.7.*same time grid"):
         error_rows(rom, fe, "rom")
-    short = replace(res, t=res.t[:-1], source="rom")
+    cut = {c: v[:-1] for c, v in res.history.items()}
+    short = replace(res, history=History.from_columns(cut), source="rom")
     with pytest.raises(ValueError, match="'NL5_A0.7'.*20 samples"):
         check_grid(short, res)
 
@@ -196,7 +195,7 @@ def test_spearman_why_says_nearly_flat(fe):
     level = 0.5 + 0.01 * flat["activation"]  # p at RoI B: 0.5 plus a 2 % rise
 
     def nearly_flat_fe(res):
-        return replace(res, roi={**res.roi, ("B", "p"): level})
+        return replace(res, history=History.from_columns({**res.history, "B_p": level}))
 
     fe2 = {**fe, "NL10_A1.0": nearly_flat_fe(fe["NL10_A1.0"])}
     noisy = level + 0.004 * np.sin(30 * T)  # a small deviation: reorders the ranks
@@ -232,7 +231,7 @@ def rom_out(tmp_path_factory, fe_out, fe):
 
 
 def test_report_section_4_tables(rom_out, cfg):
-    page = report(rom_out, cfg, figures=False, log=lambda s: None)
+    page = report(rom_out, cfg, figures=False)
     md = (rom_out / "report" / "report.md").read_text()
     sec = md.split("## 4. The reduced model against the FE")[1]
     assert "```" not in sec and "{" not in sec  # tables, no JSON dump
@@ -251,7 +250,7 @@ def test_report_section_4_tables(rom_out, cfg):
     assert "| 2,050× |" in sec and "| 15 |" in sec
     assert "force of NL5_A0.5 (a training profile): 2.00% against 1%" in sec
     html = page.read_text()
-    assert html.count("<table>") >= 9 and "<b>2.00%</b>" in html
+    assert html.count("<table>") >= 9 and "<strong>2.00%</strong>" in html
     with open(rom_out / "report" / "rom_errors.csv") as f:
         rows = list(csv.DictReader(f))
     assert tuple(rows[0]) == ERROR_COLUMNS and len(rows) == 2 * 15 * 5
@@ -266,31 +265,31 @@ def test_report_without_cv_or_speed(rom_out, cfg, fe, tmp_path):
     shutil.copytree(rom_out / "fe", tmp_path / "fe")
     shutil.copytree(rom_out / "rom", tmp_path / "rom",
                     ignore=shutil.ignore_patterns("cv", "speed.json"))
-    rep = rom_report(tmp_path, fe, config_hash(cfg), tmp_path / "report", figures=False,
-                     log=lambda s: None)
+    rep = rom_report(tmp_path, fe, config_hash(cfg), tmp_path / "report", figures=False)
     assert not rep.cv_run and {r.set for r in rep.errors} == {"rom"}
     md = "\n".join(build_markdown(cfg, [], [], [], [], rep).splitlines())
     assert "Cross-validation was not run" in md and "speed.json` absent" in md
 
 
 def test_report_without_rom(fe_out, cfg):
-    page = report(fe_out, cfg, figures=False, log=lambda s: None)
+    page = report(fe_out, cfg, figures=False)
     md = (fe_out / "report" / "report.md").read_text()
     assert "No reduced model in this output folder" in md and "### 4.1" not in md
     assert not (fe_out / "report" / "rom_errors.csv").exists()
     assert "<h2>4. The reduced model against the FE</h2>" in page.read_text()
+    assert md.index("## Summary") < md.index("## 1. The runs") < md.index("## Appendix A")
 
 
 def test_rom_without_predictions(fe_out, fe, cfg, tmp_path):
     write_rom_file(tmp_path / "rom" / "rom.npz")
-    rep = rom_report(tmp_path, fe, config_hash(cfg), tmp_path / "report", log=lambda s: None)
+    rep = rom_report(tmp_path, fe, config_hash(cfg), tmp_path / "report")
     md = build_markdown(cfg, [], [], [], [], rep)
     assert "| POD modes | 12 |" in md and "nothing to compare" in md
 
 
 def test_escaped_pipe_in_a_table_cell(tmp_path):
     page = to_html("| a | b |\n|---|---|\n| \\|Δ\\| = 0.1 | 2 |\n", tmp_path)
-    assert "<td>|Δ| = 0.1</td><td>2</td>" in page
+    assert "<td>|Δ| = 0.1</td>\n<td>2</td>" in page
 
 
 def test_headline_is_defensive():

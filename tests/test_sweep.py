@@ -2,37 +2,45 @@
 
 import csv
 import json
+import logging
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import COARSE
 
-from fullfe.config import config_hash, load_config
+from fullfe.config import config_hash
+from fullfe.history import COLUMNS, LINE_NAMES
 from fullfe.profiles import get_profile
-from fullfe.run import LINE_COLUMNS, TIMESERIES_COLUMNS
+from fullfe.run import LINE_COLUMNS
 from fullfe.sweep import run_sweep
+
+from .helpers import coarse_config
 
 STEPS = 4
 
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_config(**{**COARSE, "time": {"steps": STEPS}})
+    return coarse_config(steps=STEPS)
+
+
+@pytest.fixture
+def logs(caplog):
+    """The messages logged during a test (what the user sees on stderr)."""
+    caplog.set_level(logging.INFO)
+    return caplog
 
 
 @pytest.fixture(scope="module")
 def swept(cfg, tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep")
-    logs = []
-    failures = run_sweep([get_profile("L_A0.5"), get_profile("NL10_A0.3")], cfg, out, jobs=1,
-                         log=logs.append)
-    return out, logs, failures
+    failures = run_sweep([get_profile("L_A0.5"), get_profile("NL10_A0.3")], cfg, out, jobs=1)
+    return out, failures
 
 
 def test_layout(swept, cfg):
-    out, _, failures = swept
+    out, failures = swept
     assert failures == []
     folder = out / "fe" / "L_A0.5"
     names = {p.name for p in folder.iterdir()}
@@ -40,14 +48,14 @@ def test_layout(swept, cfg):
             "fields"} <= names
     with open(folder / "timeseries.csv") as f:
         rows = list(csv.reader(f))
-    assert rows[0] == TIMESERIES_COLUMNS
+    assert tuple(rows[0]) == COLUMNS
     assert len(rows) == STEPS + 2
     t = np.array([float(r[0]) for r in rows[1:]])
     assert np.allclose(t, np.linspace(0, 1, STEPS + 1))
     with open(folder / "lines.csv") as f:
         lines = list(csv.reader(f))
-    assert lines[0] == LINE_COLUMNS
-    assert {r[1] for r in lines[1:]} == {"L1", "L2", "L_long", "L_short"}
+    assert tuple(lines[0]) == LINE_COLUMNS
+    assert {r[1] for r in lines[1:]} == set(LINE_NAMES)
     assert len(lines) - 1 == (STEPS + 1) * 4 * 51
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["config_hash"] == config_hash(cfg) and meta["complete"]
@@ -66,18 +74,17 @@ def test_layout(swept, cfg):
     assert not list((out / "fe").glob(".tmp-*"))  # no staging leftovers
 
 
-def test_resume_skips_complete(swept, cfg):
-    out, _, _ = swept
-    logs = []
+def test_resume_skips_complete(swept, cfg, logs):
+    out, _ = swept
     before = (out / "fe" / "L_A0.5" / "meta.json").stat().st_mtime_ns
-    run_sweep([get_profile("L_A0.5")], cfg, out, jobs=1, log=logs.append)
-    assert "skipping 1 complete" in logs[0]
+    run_sweep([get_profile("L_A0.5")], cfg, out, jobs=1)
+    assert "skipping 1 complete" in logs.messages[0]
     assert (out / "fe" / "L_A0.5" / "meta.json").stat().st_mtime_ns == before
     # another configuration is not "complete"
-    other = load_config(**{**COARSE, "time": {"steps": STEPS}, "fibre": {"sigma_max": 25.0}})
-    logs = []
-    run_sweep([get_profile("L_A0.5")], other, out, jobs=1, log=logs.append)
-    assert not any("skipping" in line for line in logs)
+    other = coarse_config(steps=STEPS, fibre={"sigma_max": 25.0})
+    logs.clear()
+    run_sweep([get_profile("L_A0.5")], other, out, jobs=1)
+    assert not any("skipping" in line for line in logs.messages)
     meta = json.loads((out / "fe" / "L_A0.5" / "meta.json").read_text())
     assert meta["config_hash"] == config_hash(other)
 
@@ -90,20 +97,29 @@ def test_interrupted_write_leaves_nothing(cfg, tmp_path, monkeypatch):
 
     monkeypatch.setattr(run, "write_pvd", boom)
     with pytest.raises(KeyboardInterrupt):
-        run_sweep([get_profile("L_A0.1")], cfg, tmp_path, jobs=1, log=lambda s: None)
+        run_sweep([get_profile("L_A0.1")], cfg, tmp_path, jobs=1)
     fe = tmp_path / "fe"
     assert not (fe / "L_A0.1").exists()
     assert not list(fe.glob(".tmp-*")) and not list(fe.glob(".*"))
 
 
-def test_failure_is_reported_and_others_go_on(cfg, tmp_path):
-    hard = load_config(**{**COARSE, "time": {"steps": STEPS},
-                          "solver": {"max_iter": 1, "max_cutbacks": 0}})
-    logs = []
-    failures = run_sweep([get_profile("L_A1.0"), get_profile("L_A0.1")], hard, tmp_path,
-                         jobs=1, log=logs.append)
+def test_failure_is_reported_and_others_go_on(cfg, tmp_path, logs):
+    hard = coarse_config(steps=STEPS, solver={"max_iter": 1, "max_cutbacks": 0})
+    failures = run_sweep([get_profile("L_A1.0"), get_profile("L_A0.1")], hard, tmp_path, jobs=1)
     assert [f["profile"]["name"] for f in failures] == ["L_A1.0", "L_A0.1"]
-    assert any("FAILED at t = " in line and "residual history" in line for line in logs)
+    assert any("FAILED at t = " in line and "residual history" in line
+               for line in logs.messages)
+
+
+def test_bad_configuration_is_refused_before_any_profile_runs(cfg, tmp_path, monkeypatch):
+    import fullfe.sweep as sweep
+
+    ran = []
+    monkeypatch.setattr(sweep, "run_one", lambda *a, **k: ran.append(a))
+    bad = coarse_config(steps=STEPS, fibre={"sigma_max": -30.0})
+    with pytest.raises(ValueError, match="sigma_max.*-30"):
+        run_sweep([get_profile("L_A0.1"), get_profile("L_A0.5")], bad, tmp_path, jobs=2)
+    assert ran == [] and not (tmp_path / "fe").exists()
 
 
 def test_cli_exit_codes(tmp_path):
@@ -121,18 +137,18 @@ def test_cli_exit_codes(tmp_path):
     assert bad.returncode == 2 and "steps" in bad.stderr
 
 
-def test_edited_csv_profile_is_rerun(cfg, tmp_path):
+def test_edited_csv_profile_is_rerun(cfg, tmp_path, logs):
     csv_path = tmp_path / "mine.csv"
     csv_path.write_text("t,a\n0,0\n1,0.2\n")
     out = tmp_path / "o"
-    run_sweep([get_profile(str(csv_path))], cfg, out, jobs=1, log=lambda s: None)
+    run_sweep([get_profile(str(csv_path))], cfg, out, jobs=1)
     csv_path.write_text("t,a\n0,0\n1,0.4\n")  # same name, other content
-    logs = []
-    run_sweep([get_profile(str(csv_path))], cfg, out, jobs=1, log=logs.append)
-    assert not any("skipping" in line for line in logs)
+    logs.clear()
+    run_sweep([get_profile(str(csv_path))], cfg, out, jobs=1)
+    assert not any("skipping" in line for line in logs.messages)
 
 
-def test_unexpected_error_is_reported_and_others_go_on(cfg, tmp_path, monkeypatch):
+def test_unexpected_error_is_reported_and_others_go_on(cfg, tmp_path, monkeypatch, logs):
     import fullfe.run as run
 
     real = run.solve_quasistatic
@@ -143,12 +159,10 @@ def test_unexpected_error_is_reported_and_others_go_on(cfg, tmp_path, monkeypatc
         return real(problem, times, activation=activation, **kw)
 
     monkeypatch.setattr(run, "solve_quasistatic", flaky)
-    logs = []
-    failures = run_sweep([get_profile("L_A0.3"), get_profile("L_A0.1")], cfg, tmp_path, jobs=1,
-                         log=logs.append)
+    failures = run_sweep([get_profile("L_A0.3"), get_profile("L_A0.1")], cfg, tmp_path, jobs=1)
     assert [f["profile"]["name"] for f in failures] == ["L_A0.3"]
     assert (tmp_path / "fe" / "L_A0.1" / "meta.json").is_file()
-    assert any("RuntimeError: disk full" in line for line in logs)
+    assert any("RuntimeError: disk full" in line for line in logs.messages)
 
 
 def test_profile_duration_must_match_the_model(cfg):

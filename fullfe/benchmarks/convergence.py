@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from ..config import load_config
+from ..history import ROI_NAMES, roi_column
 from ..model import build_model
 from ..profiles import get_profile
 from ..run import run_profile
@@ -31,14 +32,12 @@ def _run(profile: str, mesh_scale: float = 1.0, steps: int | None = None, **over
     rec = {}
     t0 = time.perf_counter()
     s = run_profile(model, get_profile(profile), progress=None, recorder=rec)
-    rows = rec["recorder"].rows
-    cols = rec["columns"]
-    last = dict(zip(cols, rows[-1], strict=True))
+    h = rec["history"]
     out = {"elements": s["n_elements"], "peak_force": s["peak_force"], "wall_s":
            time.perf_counter() - t0, "iterations": s["newton_iterations"]}
-    for r in "ABCDE":
+    for r in ROI_NAMES:
         for q in STRAINS:
-            out[f"{r}_{q}"] = last[f"{r}_{q}"]
+            out[roi_column(r, q)] = float(h.series(q, r)[-1])
     return out
 
 

@@ -86,7 +86,7 @@ class Muscle(eqx.Module):
     # Lag eps (s) of the fibre stretch rate: the state's ``lam`` is a lagged stretch l with
     # dl/dt = (lambda - l)/eps, advanced by implicit Euler, and f_V sees v = (lambda - l)/eps
     # = (lambda_{n+1} - l_n)/(eps + dt). eps = 0 (the full model) is the backward difference
-    # of MODEL.md; the reduced model's ODE form uses eps > 0 (rom/dynamics.py).
+    # of fullfe/MODEL.md; the reduced model's ODE form uses eps > 0 (rom/dynamics.py).
     rate_lag: float = 0.0
 
     def split(self, c):

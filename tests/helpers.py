@@ -1,0 +1,64 @@
+"""Shared test helpers (one place, as diffrax's ``test/helpers.py``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fullfe.history import ROI_COLUMNS, History
+
+COARSE_MESH = {"n_fibre": 4, "n_along": 8, "n_strip": 1}
+"""A coarse muscle model: 32 belly elements (fast); steps are chosen per test."""
+
+
+def coarse_config(steps: int = 10, **overrides):
+    """The default configuration on the coarse mesh with ``steps`` time steps."""
+    from fullfe.config import load_config
+
+    return load_config(mesh=COARSE_MESH, time={"steps": steps}, **overrides)
+
+
+def history_of(t, activation, force, roi_fn) -> History:
+    """A History whose column ``<RoI>_<q>`` is ``roi_fn(roi, q)`` (an array over ``t``)."""
+    roi = {c: np.asarray(roi_fn(*c.split("_", 1)), dtype=float) * np.ones_like(t)
+           for c in ROI_COLUMNS}
+    return History(t, activation, force, roi)
+
+
+def rel(a, b) -> float:
+    """max |a - b| / max |b|."""
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+"""Debian's chromium and chromium-driver, named explicitly (no downloads: .ci/run installs)."""
+BROWSER_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--disable-dev-shm-usage")
+
+
+def browser(tmp_path, width: int = 1200, height: int = 900):
+    """A Selenium Chrome driver on Debian's chromium. Skips when it is not installed, except
+    under CI (``CI=true``), where a missing browser is a failure."""
+    import os
+    import shutil
+
+    import pytest
+
+    missing = [p for p in (CHROMIUM, CHROMEDRIVER) if shutil.which(p) is None]
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        missing.append("selenium (pip)")
+    if missing:
+        msg = f"browser test needs {', '.join(missing)}"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg + " (CI=true: .ci/run installs them)")
+        pytest.skip(msg)
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for flag in (*BROWSER_FLAGS, f"--window-size={width},{height}",
+                 f"--user-data-dir={tmp_path / 'chromium-profile'}"):
+        opts.add_argument(flag)
+    return webdriver.Chrome(options=opts, service=Service(executable_path=CHROMEDRIVER))
