@@ -9,10 +9,12 @@ time t̄ = t/T (T: the duration of the contraction, 1 s by default):
 each with A0 in {0.1, 0.3, 0.5, 0.7, 1.0}. They are named ``L_A0.1`` ... ``L_A1.0``,
 ``NL5_A0.1`` ... ``NL5_A1.0``, ``NL10_A0.1`` ... ``NL10_A1.0`` (:data:`PROFILE_NAMES`).
 
-Besides these, :func:`get_profile` accepts a user profile, either a spec string
-(``linear:A0=0.6``, ``nonlinear:k=7,A0=0.6``) or a CSV file of ``t,a`` rows (times in seconds,
-header optional), interpolated linearly in time. User text is parsed by hand: nothing is ever
-evaluated or unpickled.
+Besides these, :func:`get_profile` accepts a user profile: a spec string of Table 4's
+families (``linear:A0=0.6``, ``nonlinear:k=7,A0=0.6``) or of the what-if families of
+:mod:`fullfe.families` (``power:A0=0.8,n=3``, ``step:A0=0.6,onset=0.3,rise=0.05``,
+``rhr:...``, ``risefall:...``, ``pulses:...``, ``random:seed=7``), or a CSV file of ``t,a``
+rows (times in seconds, header optional), interpolated linearly in time. User text is parsed
+by hand: nothing is ever evaluated or unpickled.
 
 Outside [0, T] a profile holds its end values: a(t) = a(0) for t < 0 and a(t) = a(T) for t > T.
 """
@@ -29,6 +31,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .families import FAMILIES, check_params, shape, spec_name
+
 __all__ = ["PROFILE_NAMES", "TABLE4_A0", "TABLE4_FAMILIES", "Profile", "get_profile",
            "parse_profiles", "table4_family", "table4_name"]
 
@@ -36,7 +40,7 @@ TABLE4_A0: tuple[float, ...] = (0.1, 0.3, 0.5, 0.7, 1.0)
 """The activation levels A0 of Table 4."""
 TABLE4_FAMILIES: dict[str, float | None] = {"linear": None, "NL5": 5.0, "NL10": 10.0}
 """The three families of Table 4, by label, with their rate constant k (None: linear)."""
-_FAMILIES = ("linear", "nonlinear", "csv")
+_FAMILIES = ("linear", "nonlinear", "csv", *FAMILIES)
 _SPEC_KEYS = {"linear": ("A0",), "nonlinear": ("k", "A0")}
 # Tolerance, relative to T, on a CSV's coverage of [0, T].
 _COVER_RTOL = 1e-9
@@ -96,10 +100,11 @@ class Profile:
     name : str
         Filesystem-safe name (used as an output directory name).
     family : str
-        ``'linear'`` (a = A0 t̄), ``'nonlinear'`` (a = A0 (1 - exp(-k t̄))) or ``'csv'``
-        (linear interpolation of ``times``, ``values``).
+        ``'linear'`` (a = A0 t̄), ``'nonlinear'`` (a = A0 (1 - exp(-k t̄))), ``'csv'``
+        (linear interpolation of ``times``, ``values``) or a family of
+        :mod:`fullfe.families` (its shape with ``params``).
     A0 : float
-        Peak (final) level in [0, 1]; for a CSV profile the largest value in the file.
+        Peak level in [0, 1]; for a CSV or a what-if profile its largest value.
     k : float or None
         Rate constant of the non-linear family (> 0); None for the other families.
     duration : float
@@ -107,6 +112,9 @@ class Profile:
     times, values : tuple of float
         The CSV samples (times in seconds, strictly increasing, covering [0, T]; values in
         [0, 1]). Empty for the closed-form families.
+    params : tuple of (str, float)
+        The parameters of a what-if family (checked by :func:`fullfe.families.check_params`);
+        empty otherwise.
     """
 
     name: str
@@ -116,6 +124,7 @@ class Profile:
     duration: float = 1.0
     times: tuple[float, ...] = field(default=(), repr=False)
     values: tuple[float, ...] = field(default=(), repr=False)
+    params: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.family not in _FAMILIES:
@@ -138,6 +147,11 @@ class Profile:
             object.__setattr__(self, "_a", a)
         elif self.times or self.values:
             raise ValueError(f"times/values apply to the csv family only, not {self.family!r}")
+        if self.family in FAMILIES:
+            object.__setattr__(self, "_p", check_params(self.family, dict(self.params),
+                                                        self.name))
+        elif self.params:
+            raise ValueError(f"params apply to the what-if families only, not {self.family!r}")
 
     def __call__(self, t: ArrayLike) -> float | NDArray[np.float64]:
         """Activation a(t) at times ``t`` in seconds.
@@ -167,8 +181,10 @@ class Profile:
             a = self.A0 * (ts / T)
         elif self.family == "nonlinear":
             a = -self.A0 * np.expm1(-self.k * (ts / T))
-        else:
+        elif self.family == "csv":
             a = np.interp(ts, self._t, self._a)
+        else:
+            a = shape(self.family, self._p, ts / T)
         if tt.ndim == 0:
             return float(a)
         return np.asarray(a, dtype=np.float64)
@@ -181,12 +197,16 @@ class Profile:
         float
             ``A0`` for the linear family, ``A0 k`` (at t̄ = 0) for the non-linear one; for a CSV
             profile the largest absolute slope of the interpolant over the segments that meet
-            (0, T), in 1/s, times T. Absolute, so a fast fall also counts as a fast rate.
+            (0, T), in 1/s, times T; for a what-if family the largest slope on a fine grid.
+            Absolute, so a fast fall also counts as a fast rate.
         """
         if self.family == "linear":
             return float(self.A0)
         if self.family == "nonlinear":
             return float(self.A0 * self.k)
+        if self.family in FAMILIES:
+            s = np.linspace(0.0, 1.0, 4001)
+            return float(np.max(np.abs(np.diff(shape(self.family, self._p, s)) / np.diff(s))))
         t, a = self._t, self._a
         slope = np.abs(np.diff(a) / np.diff(t))
         inside = (t[1:] > 0.0) & (t[:-1] < self.duration)
@@ -243,26 +263,39 @@ def _parse_number(key: str, text: str, spec: str) -> float:
     return value
 
 
-def _parse_spec(spec: str, duration: float) -> Profile:
-    family_text, _, params = spec.partition(":")
-    family = family_text.strip().lower()
-    if family not in _SPEC_KEYS:
-        raise ValueError(f"in profile spec {spec!r}: unknown family {family_text.strip()!r}; "
-                         f"allowed: {', '.join(_SPEC_KEYS)}")
-    allowed = _SPEC_KEYS[family]
-    usage = f"{family}:" + ",".join(f"{key}=<number>" for key in allowed)
+def _parse_params(spec: str, params: str) -> dict[str, float]:
     found: dict[str, float] = {}
     for token in params.split(","):
+        if not token.strip():
+            continue
         key, eq, text = (part.strip() for part in token.partition("="))
         if not eq or not key:
             raise ValueError(f"in profile spec {spec!r}: bad parameter {token.strip()!r}; "
-                             f"expected {usage}")
-        if key not in allowed:
-            raise ValueError(f"in profile spec {spec!r}: unknown key {key!r}; allowed for "
-                             f"{family}: {', '.join(allowed)}")
+                             f"expected key=<number>")
         if key in found:
             raise ValueError(f"in profile spec {spec!r}: key {key!r} given twice")
         found[key] = _parse_number(key, text, spec)
+    return found
+
+
+def _parse_spec(spec: str, duration: float) -> Profile:
+    family_text, _, params = spec.partition(":")
+    family = family_text.strip().lower()
+    if family not in _SPEC_KEYS and family not in FAMILIES:
+        raise ValueError(f"in profile spec {spec!r}: unknown family {family_text.strip()!r}; "
+                         f"allowed: {', '.join([*_SPEC_KEYS, *FAMILIES])}")
+    found = _parse_params(spec, params)
+    if family in FAMILIES:
+        p = check_params(family, found, f"in profile spec {spec!r}")
+        peak = float(np.max(shape(family, p, np.linspace(0.0, 1.0, 4001))))
+        return Profile(name=spec_name(family, p), family=family, A0=min(peak, 1.0),
+                       duration=duration, params=tuple(p.items()))
+    allowed = _SPEC_KEYS[family]
+    usage = f"{family}:" + ",".join(f"{key}=<number>" for key in allowed)
+    unknown = [key for key in found if key not in allowed]
+    if unknown:
+        raise ValueError(f"in profile spec {spec!r}: unknown key {unknown[0]!r}; allowed for "
+                         f"{family}: {', '.join(allowed)}")
     missing = [key for key in allowed if key not in found]
     if missing:
         raise ValueError(f"in profile spec {spec!r}: missing {', '.join(missing)}; "
@@ -365,7 +398,9 @@ def get_profile(spec: str, duration: float = 1.0) -> Profile:
     raise ValueError(f"unknown activation profile {text!r}"
                      + (f" (did you mean {hint[0]!r}?)" if hint else "")
                      + "; allowed: a Table-4 name (L_A0.1 ... NL10_A1.0), 'linear:A0=<a0>', "
-                     "'nonlinear:k=<k>,A0=<a0>' or the path of a .csv file")
+                     "'nonlinear:k=<k>,A0=<a0>', a what-if family ("
+                     + ", ".join(f"'{f}:...'" for f in FAMILIES)
+                     + ") or the path of a .csv file")
 
 
 def _split_entries(arg: str) -> list[str]:

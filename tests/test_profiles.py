@@ -150,7 +150,7 @@ def test_max_rate_csv(tmp_path):
     ("linear:A0=0.5,k=3", r"unknown key 'k'.*allowed for linear: A0"),
     ("nonlinear:k=5,A0=0.5,B=1", r"unknown key 'B'.*k, A0"),
     ("nonlinear:A0=0.5", r"missing k"),
-    ("linear:", r"bad parameter ''"),
+    ("linear:", r"missing A0"),
     ("linear:A0", r"bad parameter 'A0'"),
     ("linear:A0=0.1,A0=0.2", r"'A0' given twice"),
     ("cubic:A0=0.5", r"unknown family 'cubic'.*linear, nonlinear"),
@@ -258,3 +258,64 @@ def test_parse_name_clash(tmp_path):
     path = write(tmp_path, "0,0\n1,0.3\n", name="L_A0.1.csv")
     with pytest.raises(ValueError, match=r"two different profiles are named 'L_A0\.1'"):
         parse_profiles(f"L_A0.1,{path}")
+
+
+# --- the what-if families (fullfe/families.py) -----------------------------------------
+
+
+@pytest.mark.parametrize("spec", ["power:A0=0.8,n=3", "step:A0=0.6,onset=0.3,rise=0.05",
+                                  "rhr:A0=0.4,ramp=0.2,hold=0.5,release=0.2",
+                                  "risefall:A0=0.02,peak=0.5", "pulses:A0=0.5,n=3",
+                                  "random:seed=7"])
+def test_families_are_bounded_smooth_and_reproducible(spec):
+    p = get_profile(spec)
+    assert get_profile(spec) == p and get_profile(p.name if ":" in p.name else spec) == p
+    t = np.linspace(0.0, 1.0, 20001)
+    a = p(t)
+    assert a.min() >= 0.0 and a.max() <= 1.0 and a.max() == pytest.approx(p.A0, abs=1e-3)
+    slope = np.abs(np.diff(a) / np.diff(t))
+    assert slope.max() <= 1.01 * p.max_rate() and np.all(np.abs(np.diff(slope)) < 0.5)  # C1
+    assert get_profile(spec, duration=2.0)(2.0 * t).tolist() == pytest.approx(a.tolist())
+
+
+def test_each_family_has_its_shape():
+    t = np.linspace(0.0, 1.0, 101)
+    step = get_profile("step:A0=0.6,onset=0.3,rise=0.1")(t)
+    assert np.all(step[t <= 0.3] == 0.0) and np.all(step[t >= 0.4] == pytest.approx(0.6))
+    rhr = get_profile("rhr:A0=0.5,ramp=0.2,hold=0.3,release=0.2")(t)
+    assert rhr[30:50].tolist() == pytest.approx([0.5] * 20) and rhr[-1] == 0.0
+    rf = get_profile("risefall:A0=0.7,peak=0.3")(t)
+    assert np.argmax(rf) == 30 and rf[0] == rf[-1] == 0.0
+    pulses = get_profile("pulses:A0=0.5,n=4,duty=0.5")(t)
+    rising = np.flatnonzero((pulses[1:] > 0.25) & (pulses[:-1] <= 0.25))
+    assert rising.size == 4 and get_profile("power:A0=0.9,n=3")(0.5) == pytest.approx(0.1125)
+
+
+def test_random_histories_have_a_bounded_rate_and_low_levels():
+    from fullfe.families import RANDOM_MAX_RATE
+
+    t = np.linspace(0.0, 1.0, 4001)
+    peaks, rates = [], []
+    for seed in range(300):
+        a = get_profile(f"random:seed={seed}")(t)
+        peaks.append(a.max())
+        rates.append(np.max(np.abs(np.diff(a) / np.diff(t))))
+    assert max(rates) <= RANDOM_MAX_RATE * (1 + 1e-6)
+    assert min(peaks) < 0.05 and max(peaks) > 0.9  # low levels and high ones
+    assert get_profile("random:seed=3")(t).tolist() != get_profile("random:seed=4")(t).tolist()
+
+
+@pytest.mark.parametrize("spec, match", [
+    ("step:A0=1.5", r"A0 = 1\.5 is outside the allowed range \[0\.02, 1\]"),
+    ("step:A0=0.01", r"A0 = 0\.01 is outside"),
+    ("step:A0=0.5,rise=0.001", r"rise = 0\.001 is outside"),
+    ("pulses:A0=0.5,n=2.5", r"n = 2\.5 must be a whole number"),
+    ("rhr:A0=0.5,ramp=0.5,hold=0.5", r"ramp \+ hold \+ release = 1\.2 must be <= 1"),
+    ("random:seed=1.5", r"seed = 1\.5 must be a whole number"),
+    ("step:A0=0.5,foo=1", r"unknown key 'foo'; allowed for step: A0, onset, rise"),
+    ("random:", r"missing seed"),
+    ("wave:A0=0.5", r"unknown family 'wave'.*power, step, rhr, risefall, pulses, random"),
+])
+def test_bad_family_specs(spec, match):
+    with pytest.raises(ValueError, match=match):
+        get_profile(spec)

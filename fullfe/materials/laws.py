@@ -7,6 +7,12 @@ with two methods, used by every caller (material-point driver, FE element, reduc
 - ``stress(c, state, dt, a) -> (S, S_vol, new_state)``: the total PK2 stress (Voigt), its
   volumetric part (for the pressure), and the state at the end of a step of length ``dt``
   under activation ``a``. The consistent tangent is the autodiff of this map.
+
+``stress`` is the composition of three steps, which a caller that evaluates one step many
+times (Newton) uses apart: ``freeze(state, dt)`` collects what the step takes from the
+history (for the muscle the Prony history term, constant within a step),
+``stress_frozen(c, frozen, a) -> (S, S_vol, parts)`` is the stress at ``c`` given it, and
+``advance(state, parts, dt)`` is the state at the step's end.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ import jax.numpy as jnp
 from .energies import matrix_dev, matrix_vol, pk2, tendon_dev, tendon_vol
 from .fibre import fibre_pk2
 from .kinematics import fibre_invariant
-from .prony import prony_stress, prony_update
+from .prony import prony_factors, prony_update
 
 _NONE = jnp.array([1.0, 0.0, 0.0])  # a placeholder fibre direction for laws without I4
 
@@ -40,6 +46,25 @@ class FibreParams(NamedTuple):
     fl_hi: float
     velocity: float  # 1: f_V as Eq. 8; 0: f_V = 1 (rate-independent fibre)
     N: jax.Array
+
+
+class Frozen(NamedTuple):
+    r"""What a muscle point's stress over one step takes from its history: with Eq. 13,
+
+    .. math::
+        S_{dev} = \tilde S_{dev} + \sum_p \bar g_p H_p^{n+1}
+                = \alpha\,\tilde S_{dev} + h_{dev},\qquad
+        \alpha = 1 + \sum_p \bar g_p\gamma_p,\quad
+        h_{dev} = \sum_p \bar g_p\,(e^{-\Delta t/\tau_p} H_p^n - \gamma_p \tilde S^n_{dev}),
+
+    and likewise for the volumetric part: ``alpha`` and the history terms are constant within
+    the step."""
+
+    alpha: jax.Array  # ()
+    h_dev: jax.Array  # (6,)
+    h_vol: jax.Array  # (6,)
+    lam: jax.Array  # () the (lagged) fibre stretch at the step's start
+    dt: jax.Array  # () the step
 
 
 class MuscleState(NamedTuple):
@@ -67,9 +92,18 @@ class Tendon(eqx.Module):
     def init_state(self, c):
         return ()
 
-    def stress(self, c, state, dt, a):
+    def freeze(self, state, dt):
+        return ()
+
+    def stress_frozen(self, c, frozen, a):
         S_dev, S_vol = self.split(c)
         return S_dev + S_vol, S_vol, ()
+
+    def advance(self, state, parts, dt):
+        return ()
+
+    def stress(self, c, state, dt, a):
+        return self.stress_frozen(c, (), a)
 
 
 class Muscle(eqx.Module):
@@ -105,13 +139,34 @@ class Muscle(eqx.Module):
         H = jnp.zeros((self.g.shape[0], 6), dtype=c.dtype)
         return MuscleState(S_dev, S_vol, H, H, self.fibre_stretch(c))
 
-    def stress(self, c, state, dt, a):
+    def freeze(self, state, dt) -> Frozen:
+        """The step's history terms (:class:`Frozen`) from the state at its start."""
+        decay, gain = prony_factors(dt, self.tau)
+        alpha = 1.0 + jnp.sum(self.g * gain)
+        h_dev = jnp.sum((self.g * decay)[:, None] * state.H, axis=0) - (
+            jnp.sum(self.g * gain) * state.S_dev)
+        h_vol = jnp.sum((self.g * decay)[:, None] * state.L, axis=0) - (
+            jnp.sum(self.g * gain) * state.S_vol)
+        return Frozen(alpha, h_dev, h_vol, state.lam, jnp.asarray(dt, dtype=alpha.dtype))
+
+    def stress_frozen(self, c, fz: Frozen, a):
+        """Total and volumetric PK2 at ``c`` within the step of ``fz``, and the parts that
+        :meth:`advance` needs (the hyperelastic stresses and the fibre stretch)."""
         S_dev_t, S_vol_t = self.split(c)
+        lam = self.fibre_stretch(c)
+        rate = (lam - fz.lam) / (fz.dt + self.rate_lag)
+        S_vol = fz.alpha * S_vol_t + fz.h_vol
+        S = fz.alpha * S_dev_t + fz.h_dev + S_vol + fibre_pk2(lam, rate, a, self.fibre)
+        return S, S_vol, (S_dev_t, S_vol_t, lam)
+
+    def advance(self, state, parts, dt):
+        """The state at the end of the step (Eq. 13; the lagged stretch by implicit Euler)."""
+        S_dev_t, S_vol_t, lam = parts
         H = prony_update(state.H, S_dev_t - state.S_dev, dt, self.tau)
         L = prony_update(state.L, S_vol_t - state.S_vol, dt, self.tau)
-        lam = self.fibre_stretch(c)
-        rate = (lam - state.lam) / (dt + self.rate_lag)
-        S_fb = fibre_pk2(lam, rate, a, self.fibre)
-        S_vol = prony_stress(S_vol_t, L, self.g)
-        S = prony_stress(S_dev_t, H, self.g) + S_vol + S_fb
-        return S, S_vol, MuscleState(S_dev_t, S_vol_t, H, L, state.lam + dt * rate)
+        ell = state.lam + dt * (lam - state.lam) / (dt + self.rate_lag)
+        return MuscleState(S_dev_t, S_vol_t, H, L, ell)
+
+    def stress(self, c, state, dt, a):
+        S, S_vol, parts = self.stress_frozen(c, self.freeze(state, dt), a)
+        return S, S_vol, self.advance(state, parts, dt)

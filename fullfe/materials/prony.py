@@ -28,11 +28,6 @@ def prony_update(H, dS, dt, tau):
     return decay[:, None] * H + gain[:, None] * dS
 
 
-def prony_stress(S_tilde, H, g):
-    r"""Eq. 11/12: :math:`S = \tilde S + \sum_p \bar g_p H_p`."""
-    return S_tilde + jnp.sum(g[:, None] * H, axis=0)  # (not tensordot: slow batched dot on CPU)
-
-
 def prony_rate(z, S_tilde, tau):
     r"""Continuous form for an ODE solver, in :math:`z_p = H_p - \tilde S`:
 
