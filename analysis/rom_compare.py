@@ -96,6 +96,7 @@ class RomReport:
     cv_run: bool
     unpaired: list[str]  # reduced-model profiles without an FE result
     figures: list[Path] = field(default_factory=list)
+    trust: list[str] = field(default_factory=list)  # section 4.7's Markdown lines
 
 
 def check_grid(approx: Result, ref: Result) -> None:

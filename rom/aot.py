@@ -40,7 +40,6 @@ def export_key(model) -> str:
     h = hashlib.sha256()
     for leaf in jax.tree.leaves(model.op):
         h.update(np.asarray(leaf).tobytes())
-    h.update(repr(model.op.n_weighted).encode())
     h.update(np.asarray(model.times).tobytes())
     h.update(repr(tuple(model.control)).encode())
     h.update(jax.__version__.encode())

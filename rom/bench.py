@@ -1,11 +1,12 @@
 """``pennate bench rom``: the reduced model's speed against the FE, measured side by side.
 
-In one run on one machine: the FE wall time per profile (serial, this process), the reduced
-model's online time per profile after compilation (the model's 100 steps), its compile time
-(first call), the throughput of a batch of random profiles (one call; ``vmap`` chunks or a
-sequential loop inside the call), and the wall time of a CLI query with a warm compilation
-cache (a fresh ``pennate query`` process). It needs a trained model under ``--out``
-(``pennate rom train``) and prints a table with the ratios.
+In one run on one machine, with the trained model under ``--out``: the FE's wall time for
+one profile (serial, this process); the reduced model's online time for the same profile
+(after compilation); its slowest history of the validation set; a batch of random histories
+of the what-if family (``random:seed=N``) in one call, and how many converged; the first
+call in a new process (start-up, loading the compiled program, the solve); a warm
+``pennate query`` (a new process). It prints the table with the ratios and the targets.
+With ``validate``, also the trust on the validation set (:mod:`rom.validate`).
 """
 
 from __future__ import annotations
@@ -19,25 +20,21 @@ from pathlib import Path
 import numpy as np
 
 from fullfe.model import MuscleModel
+from fullfe.profiles import get_profile
 
 from .evaluate import TIMED_PROFILE
+from .greedy import validation_specs
 from .io import load_reductor
+from .model import activation_history
 from .snapshots import fe_snapshots
 from .train import rom_path
 
 log = logging.getLogger(__name__)
 
-
-def random_profiles(n: int, times: np.ndarray, seed: int = 0) -> np.ndarray:
-    """``n`` random activation histories (n, nt) of the Table-4 families and between them:
-    linear ``A0 t/T`` or non-linear ``A0 (1 - exp(-k t/T))`` with ``k`` uniform in [5, 10],
-    ``A0`` uniform in [0.1, 1] (inside the default training envelope)."""
-    rng = np.random.default_rng(seed)
-    s = ((times - times[0]) / (times[-1] - times[0]))[None, :]
-    A0 = rng.uniform(0.1, 1.0, n)[:, None]
-    k = rng.uniform(5.0, 10.0, n)[:, None]
-    linear = rng.random(n)[:, None] < 1 / 3
-    return A0 * np.where(linear, s, 1.0 - np.exp(-k * s))
+FIRST_CALL = ("import time; t0 = time.perf_counter(); from fullfe import "
+              "enable_compilation_cache; enable_compilation_cache(); from rom.io import "
+              "load_rom; m = load_rom({path!r}); s = m.solve_exported({name!r}); "
+              "print(time.perf_counter() - t0)")
 
 
 def _best(f, repeat: int) -> float:
@@ -49,50 +46,84 @@ def _best(f, repeat: int) -> float:
     return best
 
 
-def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, batch_sizes=(None,),
-              repeat: int = 3, cli: bool = True) -> dict:
+def _process(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return time.perf_counter() - t0
+
+
+class Table:
+    """The printed table: label, wall time, ratio to the FE, target."""
+
+    def __init__(self):
+        print(f"\n{'':<58} {'wall (s)':>10} {'FE / this':>10}  target", flush=True)
+
+    def row(self, label: str, wall: float, ratio: float, target: str = "") -> None:
+        print(f"{label:<58} {wall:>10.3f} {ratio:>10.1f}  {target}", flush=True)
+
+
+def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
+              cli: bool = True, validate: bool = False) -> dict:
     """Measure and print the table (stdout); returns the numbers."""
     path = rom_path(out)
     if not path.is_file():
         raise ValueError(f"no reduced model at '{path}': run `pennate rom train --from {out}`")
     model = load_reductor(path, fom).reduce()
+    log.info(f"reduced model {path}: {model.n_modes} modes, {model.op.n_points} cubature "
+             f"points of {4 * fom.mesh.t.shape[1]}")
     name = TIMED_PROFILE
-    log.info(f"reduced model {path}: {model.n_modes} modes, "
-        f"{sum(model.op.n_weighted)} weighted elements (padded) of {fom.mesh.t.shape[1]}")
     fe_snapshots(fom, name)  # compiles the FE kernels
     fe_s = min(fe_snapshots(fom, name).wall_s for _ in range(repeat))
-    t0 = time.perf_counter()
-    model.solve(name)
-    first = time.perf_counter() - t0
+    model.solve(name)  # compiles the reduced solve
     rom_s = _best(lambda: model.solve(name), repeat)
-    print(f"\n{'':<62} {'wall (s)':>10} {'FE / this':>10}")
-
-    def row(label, wall, ratio):
-        print(f"{label:<62} {wall:>10.3f} {ratio:>10.1f}", flush=True)
-
-    row("FE, one profile (serial)", fe_s, 1.0)
-    row("reduced, one profile (after compilation)", rom_s, fe_s / rom_s)
-    row("reduced, first call (compilation + solve)", first, fe_s / first)
-    res = {"profile": name, "fe_s": fe_s, "rom_s": rom_s, "compile_s": first - rom_s,
-           "speedup": fe_s / rom_s}
-    A = random_profiles(batch, model.times)
-    for bs in batch_sizes:
-        t0 = time.perf_counter()  # includes compiling for this batch shape (first row: ~15 s)
-        outs = model.solve_many(A, batch_size=bs)
-        wall = time.perf_counter() - t0
-        ok = int(sum(o.all_converged for o in outs))
-        label = "one at a time" if bs is None else f"vmap chunks of {bs}"
-        row(f"reduced, {batch} random profiles ({label}; {ok} converged; incl. compile)", wall,
-            fe_s * batch / wall)
-        res[f"batch_s[{label}]"] = wall
+    table, res = Table(), {"profile": name, "fe_s": fe_s, "rom_s": rom_s}
+    table.row(f"FE, one profile ({name}, serial)", fe_s, 1.0)
+    table.row("reduced, the same profile (after compilation)", rom_s, fe_s / rom_s, ">= 100")
+    walls = {}
+    for spec in validation_specs():
+        a = activation_history(get_profile(spec), model.times)
+        walls[spec] = _best(lambda a=a: model.solve(a), 1)
+    slow = max(walls, key=walls.get)
+    res.update(slowest=slow, slowest_s=walls[slow])
+    table.row(f"reduced, slowest validation history ({slow})", walls[slow],
+              fe_s / walls[slow], ">= 50")
+    res.update(_batch(model, batch, fe_s, table))
     if cli:
-        cmd = [sys.executable, "-m", "analysis.cli", "query", "--profile", name, "--out",
-               str(out)]
-        subprocess.run(cmd, check=True, capture_output=True)  # warms the cache
-        t0 = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
-        res["cli_s"] = time.perf_counter() - t0
-        row("CLI query, warm compilation cache (new process)", res["cli_s"],
-            fe_s / res["cli_s"])
-    print("\ntargets: reduced >= 100x the FE per profile; 1,000 profiles < 10 s; CLI query < 3 s")
+        res.update(_processes(path, out, fe_s, table))
+    if validate:
+        from .validate import validate as run_validation
+
+        res["validation"] = run_validation(model, fom, out)
+        v = res["validation"]
+        print(f"\nvalidation: {v['within']} of {v['histories']} within the targets "
+              f"({v['within_share']:.0%}); {v['misses']} misses; {v['false_alarms']} flagged "
+              f"within the targets ({v['false_alarm_share']:.0%}); {v['flagged']} flagged")
     return res
+
+
+def _batch(model, n: int, fe_s: float, table: Table) -> dict:
+    specs = [f"random:seed={100000 + i}" for i in range(n)]
+    A = [activation_history(get_profile(s), model.times) for s in specs]
+    t0 = time.perf_counter()
+    outs = model.solve_many(A)
+    wall = time.perf_counter() - t0
+    ok = int(sum(o.all_converged for o in outs))
+    table.row(f"reduced, {n} random histories in one call ({ok} converged)", wall,
+              fe_s / wall, f"<= {5 * fe_s:.0f} s (5 FE)")
+    return {"batch": n, "batch_s": wall, "batch_converged": ok}
+
+
+def _processes(path: Path, out: Path, fe_s: float, table: Table) -> dict:
+    first = [sys.executable, "-c", FIRST_CALL.format(path=str(path), name=TIMED_PROFILE)]
+    _process(first)  # the compiled program into the cache
+    first_s = _process(first)
+    table.row("first call in a new process (start, load, solve)", first_s, fe_s / first_s,
+              "<= 3 s")
+    cmd = [sys.executable, "-m", "analysis.cli", "query", "--profile", TIMED_PROFILE, "--out",
+           str(out), "--no-fallback"]
+    subprocess.run(cmd, capture_output=True)  # warms the cache
+    t0 = time.perf_counter()
+    subprocess.run(cmd, capture_output=True)  # exit status 1 if untrusted: still timed
+    cli_s = time.perf_counter() - t0
+    table.row("warm `pennate query` (a new process)", cli_s, fe_s / cli_s, f"<= {fe_s / 2:.1f} s")
+    return {"first_call_s": first_s, "cli_s": cli_s}

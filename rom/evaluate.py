@@ -8,7 +8,7 @@ Under ``OUT/rom``:
 - ``<profile>/timeseries.csv`` (the FE's columns and grid) and ``meta.json``: its prediction of
   each profile with FE results, ``held_out`` when the profile is not in the training set;
 - ``cv/<profile>/``: leave-one-out cross-validation, each profile predicted by a reduced model
-  trained on all the others (:class:`sklearn.model_selection.LeaveOneOut`);
+  not trained on it (the default model, or the model refitted without it);
 - ``speed.json``: the FE and the reduced model on the same profile, timed in the same run.
 """
 
@@ -20,7 +20,6 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from sklearn.model_selection import LeaveOneOut
 
 from fullfe.history import History
 from fullfe.io import read_json, write_json
@@ -28,17 +27,19 @@ from fullfe.model import build_model
 from fullfe.profiles import PROFILE_NAMES
 from fullfe.progress import Progress
 
+from .calibration import ErrorModel
 from .errors import TARGETS, output_errors, summary
+from .greedy import BUCKET, greedy, group_errors
+from .indicator import vector
 from .io import load_reductor, read_meta, save_reductor
 from .query import require_converged
 from .settings import RomSettings
-from .snapshots import fe_snapshots
+from .snapshots import fe_snapshots, load_snapshots
 from .train import fe_results, fit, rom_path
+from .trust import GROUPS
 
 log = logging.getLogger(__name__)
 
-CV_BUCKET = 32
-"""The folds' evaluated elements are padded to a multiple of this, so they share compilations."""
 TIMED_PROFILE = "NL10_A0.3"
 """The profile the FE and the reduced model are timed on (held out by default)."""
 
@@ -70,7 +71,7 @@ def _solve(model, name: str):
     return require_converged(model.solve(name), name)
 
 
-def rom_stage(out: Path, cfg: dict, cv: bool = True) -> dict:
+def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) -> dict:
     """Train (unless up to date), predict every FE profile, time, cross-validate; returns
     headline numbers: ``held_out_worst`` and ``cv_worst`` (quantity -> worst error),
     ``speedup``, ``rom`` (the model file)."""
@@ -90,20 +91,54 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True) -> dict:
     if path.is_file() and read_meta(path).get("settings_key") == key:
         log.info(f"reduced model {path} is up to date")
     else:
-        log.info(f"training the reduced model on {', '.join(settings.training)}")
-        reductor, meta = fit(fom, [snaps[n] for n in settings.training], settings)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        save_reductor(path, reductor, settings_key=key, **meta)
+        train_and_calibrate(fom, out, settings, snaps, path, key, jobs=jobs)
     model = load_reductor(path, fom).reduce()
-    errors, first = _predict_all(out, model, snaps, settings, path)
+    training = read_meta(path).get("greedy", {}).get("training", list(settings.training))
+    errors, first = _predict_all(out, model, snaps, training, path)
     speed = _speed(out, fom, model, names, file_id(path), first)
-    cv_errors = _cross_validate(out, fom, snaps, settings) if cv else {}
-    held = [n for n in names if n not in settings.training]
+    cv_errors = _cross_validate(out, fom, snaps, settings, training) if cv else {}
+    held = [n for n in names if n not in training]
     return {"held_out_worst": _worst(errors, held), "cv_worst": _worst(cv_errors, names)
             if cv_errors else None, "speedup": speed.get("speedup"), "rom": str(path)}
 
 
-def _predict_all(out: Path, model, snaps: dict, settings: RomSettings, path: Path):
+def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path: Path,
+                        key: str, jobs: int | None = None) -> None:
+    """The greedy training (:func:`rom.greedy.greedy`), then the error model calibrated on
+    its pairs and on the final model's held-out Table-4 profiles; saved to ``path``.
+    ``jobs``: processes for the greedy's FE runs (None: one per run, up to the CPUs)."""
+    log.info(f"training the reduced model: greedy over the what-if families, from "
+             f"{', '.join(settings.training)}")
+    reductor, meta, state = greedy(fom, out, settings, [snaps[n] for n in settings.training],
+                                   jobs=jobs)
+    model = reductor.reduce()
+    for name, snap in snaps.items():
+        if name in settings.training:
+            continue
+        sol = model.solve(name)
+        if sol.all_converged and sol.estimate is not None and sol.estimate.indicators:
+            state.X.append(vector(sol.estimate.indicators))
+            state.E.append(group_errors(sol.history, snap.history))
+            state.names.append(name)
+    if len(state.X) >= MIN_CALIBRATION:
+        reductor.error_model = ErrorModel.fit(np.stack(state.X), np.stack(state.E))
+        meta["calibration"] = {"histories": state.names, "z": dict(zip(
+            GROUPS, reductor.error_model.z.tolist(), strict=True))}
+    else:
+        reductor.error_model = None
+        log.warning(f"only {len(state.X)} histories to calibrate the error model on (at least "
+                    f"{MIN_CALIBRATION}): no error estimates, every answer will be untrusted")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_reductor(path, reductor, settings_key=key, **meta)
+    log.info(f"error model calibrated on {len(state.names)} histories the model was not "
+             f"trained on; saved {path}")
+
+
+MIN_CALIBRATION = 6
+"""The fewest (indicator, true error) pairs the error model is fitted on."""
+
+
+def _predict_all(out: Path, model, snaps: dict, training: list[str], path: Path):
     """The default model's prediction of every profile with FE results (skipped when up to
     date): ``(errors by profile, wall time of this process's first solve or None)``."""
     rid, info = file_id(path), read_meta(path)
@@ -115,9 +150,10 @@ def _predict_all(out: Path, model, snaps: dict, settings: RomSettings, path: Pat
                 sol = _solve(model, name)
                 first = sol.wall_s if first is None else first
                 write_prediction(folder, sol.history, {
-                    "profile": {"name": name}, "held_out": name not in settings.training,
+                    "profile": {"name": name}, "held_out": name not in training,
+                    "estimate": None if sol.estimate is None else sol.estimate.as_dict(),
                     "wall_s": sol.wall_s, "modes": info["n_modes"],
-                    "sampled": info["n_sampled"], "iterations": int(sol.iterations.sum()),
+                    "points": info["n_points"], "iterations": int(sol.iterations.sum()),
                     "rom_id": rid})
             errors[name] = _errors(folder, snap)
             bar.advance(f"{name}: force error {errors[name]['force']:.2%}")
@@ -157,24 +193,36 @@ def _speed(out: Path, fom, model, names, rid: str, first: float | None) -> dict:
     return speed
 
 
-def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings) -> dict:
-    """Leave-one-out over the profiles with FE results: each predicted by a reduced model
-    trained on all the others (same settings)."""
+def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str]
+                    ) -> dict:
+    """Leave-one-out over the Table-4 profiles with FE results: each predicted by a reduced
+    model that was not trained on it. A profile outside the (greedy) training set is the
+    default model's held-out prediction; one inside it is predicted by the model refitted on
+    the training set without it (same settings; the calibration is not refitted)."""
     names = list(snaps)
+    greedy_dir = out / "rom" / "greedy" / "fe"
+    pool = {n: snaps[n] if n in snaps else load_snapshots(greedy_dir / n) for n in training}
     errors = {}
     with Progress(len(names), "cross-validation") as bar:
-        for train_idx, test_idx in LeaveOneOut().split(names):
-            name = names[test_idx[0]]
-            training = [names[i] for i in train_idx]
+        for name in names:
             folder = out / "rom" / "cv" / name
-            key = settings_key(fom, settings, training)
-            if not _up_to_date(folder, "settings_key", key):
-                reductor, meta = fit(fom, [snaps[n] for n in training], settings, quiet=True)
-                sol = _solve(reductor.reduce(bucket=CV_BUCKET), name)
-                write_prediction(folder, sol.history, {
+            if name not in training:  # the default model's prediction is a held-out one
+                src = out / "rom" / name
+                write_prediction(folder, History.from_csv(src / "timeseries.csv"), {
                     "profile": {"name": name}, "held_out": True, "training": training,
-                    "modes": meta["modes"], "sampled": int(np.count_nonzero(reductor.weights)),
-                    "ecsw_residual": meta["ecsw_residual"], "wall_s": sol.wall_s,
+                    "note": "the default model (not trained on this profile)"})
+                errors[name] = _errors(folder, snaps[name])
+                bar.advance(f"{name} (not trained on): force error {errors[name]['force']:.2%}")
+                continue
+            rest = [n for n in training if n != name]
+            key = settings_key(fom, settings, rest)
+            if not _up_to_date(folder, "settings_key", key):
+                reductor, meta = fit(fom, [pool[n] for n in rest], settings, quiet=True)
+                sol = _solve(reductor.reduce(bucket=BUCKET), name)  # folds share a compile
+                write_prediction(folder, sol.history, {
+                    "profile": {"name": name}, "held_out": True, "training": rest,
+                    "modes": meta["modes"], "points": reductor.n_points,
+                    "cubature_residual": meta["cubature_residual"], "wall_s": sol.wall_s,
                     "settings_key": key})
             errors[name] = _errors(folder, snaps[name])
             bar.advance(f"{name} held out: force error {errors[name]['force']:.2%}")

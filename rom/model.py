@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -12,8 +13,11 @@ from fullfe.history import QUANTITIES, History, roi_column
 from fullfe.outputs import point_quantities
 from fullfe.profiles import get_profile
 
-from .dynamics import solve, solve_batch
-from .galerkin import NewtonControl, ReducedOperator
+from .dynamics import solve, solve_vmap
+from .indicator import features, vector
+from .newton import NewtonControl
+from .operator import CubatureOperator
+from .trust import ErrorEstimate
 
 
 def activation_history(mu, times: np.ndarray) -> np.ndarray:
@@ -36,14 +40,17 @@ def activation_history(mu, times: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class ReducedSolution:
     """One reduced solve: the outputs as a :class:`~fullfe.history.History`, and beside them
-    the reduced coordinates ``q`` (nt, r), the Newton evaluations per step, whether each
-    step converged (False from a failed step on) and the wall time (after compilation)."""
+    the reduced coordinates ``q`` (nt, r), the Newton evaluations and the step halvings per
+    step, whether each step converged (False from a failed step on) and the wall time (after
+    compilation)."""
 
     history: History
     q: np.ndarray
     iterations: np.ndarray
+    cutbacks: np.ndarray
     converged: np.ndarray
     wall_s: float
+    estimate: ErrorEstimate | None = None  # the trust estimate (rom.trust), when computed
 
     @property
     def all_converged(self) -> bool:
@@ -53,11 +60,11 @@ class ReducedSolution:
 class ReducedModel:
     """A reduced operator with its time grid and the RoI sampling of the full model."""
 
-    def __init__(self, op: ReducedOperator, times, sampler, roi_rows, belly, N,
+    def __init__(self, op: CubatureOperator, times, sampler, roi_points, N,
                  control: NewtonControl, reductor=None):
         self.op, self.times, self.sampler = op, np.asarray(times, dtype=float), sampler
-        self.roi_rows, self.belly, self.N = np.asarray(roi_rows), belly, np.asarray(N)
-        self.control, self.reductor = control, reductor
+        self.roi_points = tuple(np.asarray(x) for x in roi_points)  # (belly element, point)
+        self.N, self.control, self.reductor = np.asarray(N), control, reductor
 
     @property
     def n_modes(self) -> int:
@@ -69,7 +76,7 @@ class ReducedModel:
         a = activation_history(mu, self.times)
         t0 = time.perf_counter()
         out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control)
-        out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
+        out = jax.tree.map(np.asarray, out)
         return self._finish(out, a, time.perf_counter() - t0)
 
     def solve_exported(self, mu) -> ReducedSolution:
@@ -83,42 +90,67 @@ class ReducedModel:
             return self.solve(mu)
         a = activation_history(mu, self.times)
         t0 = time.perf_counter()
-        out = fn(jnp.asarray(a))
-        out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
+        out = jax.tree.map(np.asarray, fn(jnp.asarray(a)))
         return self._finish(out, a, time.perf_counter() - t0)
 
-    def solve_many(self, mus, batch_size: int | None = None) -> list[ReducedSolution]:
-        """Outputs of several profiles in one call: ``batch_size`` of them vmapped at a time
-        (``None``: one after the other inside the call, fastest on a CPU)."""
+    def solve_many(self, mus, vectorize: bool | None = None) -> list[ReducedSolution]:
+        """Outputs of several profiles in one call. ``vectorize``: ``vmap`` over the profiles
+        with a fixed number of Newton evaluations per step (the batched path), a member it
+        flags as unconverged solved again by the robust path; else one robust solve after
+        the other (the compiled program of :meth:`solve`: no second compilation; a solve
+        of 0.1 s or more leaves nothing to gain from one call). ``None`` (default):
+        vectorised where JAX runs on an accelerator, sequential on a CPU (where it measured
+        faster: ``pennate bench rom``)."""
+        if vectorize is None:
+            vectorize = jax.default_backend() != "cpu"
         A = np.stack([activation_history(m, self.times) for m in mus])
+        if not vectorize:
+            return [self.solve(a) for a in A]
         t0 = time.perf_counter()
-        out = solve_batch(self.op, jnp.asarray(self.times), jnp.asarray(A), self.control,
-                          batch_size)
-        out = {k: np.asarray(v) if k != "fields" else v for k, v in out.items()}
-        wall = time.perf_counter() - t0
-        res = []
-        for i in range(len(mus)):
-            one = {k: (v[i] if k != "fields" else
-                       [None if g is None else tuple(f[i] for f in g) for g in v])
-                   for k, v in out.items()}
-            res.append(self._finish(one, A[i], wall / len(mus)))
-        return res
+        out = jax.tree.map(np.asarray, solve_vmap(self.op, jnp.asarray(self.times),
+                                                  jnp.asarray(A), self.control))
+        wall = (time.perf_counter() - t0) / len(mus)
+        res = [self._finish(jax.tree.map(lambda v, i=i: v[i], out), A[i], wall)
+               for i in range(len(mus))]
+        return [r if r.all_converged else self.solve(A[i]) for i, r in enumerate(res)]
 
     def roi_outputs(self, fields) -> dict[str, np.ndarray]:
-        """The RoI columns from the belly's RoI-element fields (F-bar, S, S_vol), each
-        (nt, m, q, ...), averaged by the full model's :class:`~fullfe.outputs.Sampler`."""
+        """The RoI columns from the RoI points' fields (F-bar, S, S_vol), each (nt, m, ...),
+        averaged by the full model's :class:`~fullfe.outputs.Sampler`."""
         Fb, S, S_vol = (np.asarray(x) for x in fields)
         with np.errstate(invalid="ignore"):  # the steps after a failed one are inf
-            qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m, q) each
-        n_belly = self.sampler.wdet.shape[0]
+            qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m) each
+        e, q = self.roi_points
         full = {}
-        for k, v in qp.items():
-            full[k] = np.full(v.shape[:1] + (n_belly,) + v.shape[2:], np.nan)
-            full[k][:, self.roi_rows] = v
+        for k, v in qp.items():  # (nt, m) at the RoI points -> (nt, n_belly, 4)
+            full[k] = np.full((v.shape[0],) + self.sampler.wdet.shape, np.nan)
+            full[k][:, e, q] = v
         means = self.sampler.rois(full)
         return {roi_column(r, q): means[r][q] for r in means for q in QUANTITIES}
 
     def _finish(self, out: dict, a: np.ndarray, wall: float) -> ReducedSolution:
-        history = History(self.times, a, out["force"],
-                          self.roi_outputs(out["fields"][self.belly]))
-        return ReducedSolution(history, out["q"], out["iterations"], out["converged"], wall)
+        history = History(self.times, a, out["force"], self.roi_outputs(out["fields"]))
+        return ReducedSolution(history, out["q"], out["iterations"], out["cutbacks"],
+                               out["converged"], wall, self.estimate(out, a))
+
+    def features(self, out: dict, a: np.ndarray) -> dict | None:
+        """The indicator's features of a converged solve (``out``: its saved arrays), or
+        None without an indicator or when the solve did not converge."""
+        if not self.op.indicator or not np.all(out["converged"]):
+            return None
+        envelope = getattr(self.reductor, "envelope", {}) or {}
+        return features(out, self.n_modes, a, self.times, envelope)
+
+    def estimate(self, out: dict, a: np.ndarray) -> ErrorEstimate | None:
+        """The solve's :class:`~rom.trust.ErrorEstimate`: not converged, uncalibrated, or the
+        calibrated error model's estimates and bounds (None without an indicator)."""
+        if not self.op.indicator:
+            return None
+        f = self.features(out, a)
+        if f is None:
+            return ErrorEstimate.judge({}, {}, {}, converged=False)
+        model = getattr(self.reductor, "error_model", None)
+        if model is None:
+            return ErrorEstimate(f, {}, {}, True, ("no calibrated error model",))
+        est, up = model.predict(vector(f))
+        return ErrorEstimate.judge(f, est, up, converged=True)

@@ -14,33 +14,52 @@ from pathlib import Path
 import numpy as np
 
 from fullfe.history import ROI_NAMES, History
+from fullfe.io import write_json
 from fullfe.model import MuscleModel
 from fullfe.profiles import Profile, get_profile
 
 from .errors import TARGETS, output_errors, summary
 from .io import load_reductor, read_meta
 from .model import ReducedSolution
+from .train import grid_rate
 
 log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class QueryResult:
-    """A query's profile, reduced solution, output folder and (with ``verify``) errors."""
+    """A query's profile, reduced solution, the history it answers with (the reduced one, or
+    the FE's when the reduced one could not be trusted), where from (``'rom'`` or ``'fe'``),
+    its output folder and (with ``verify``) the errors against the FE."""
 
     profile: Profile
     solution: ReducedSolution
+    history: History
+    source: str
     folder: Path
     errors: dict[str, float] | None = None
 
+    @property
+    def trusted(self) -> bool:
+        """The answer can be trusted: the FE's, or a reduced one its estimate trusts."""
+        est = self.solution.estimate
+        return self.source == "fe" or (est is not None and est.trusted)
+
     def lines(self) -> list[str]:
         """The answer in a few lines (what the CLI prints to stdout)."""
-        h = self.solution.history
+        h, est = self.history, self.solution.estimate
+        where = ("the FE (the reduced answer was not trusted)" if self.source == "fe" else
+                 "the reduced model" + ("" if self.trusted else ", UNTRUSTED"))
         out = [f"{self.profile.name}: peak force {np.max(h.force):.4g} N, at t = "
-               f"{h.times[-1]:g} s {h.force[-1]:.4g} N"]
+               f"{h.times[-1]:g} s {h.force[-1]:.4g} N  (from {where})"]
         out += [f"  RoI {r}: p {h[f'{r}_p'][-1]:+.3f} N/cm², e1 {h[f'{r}_e1'][-1]:.4f}, "
                 f"gmax {h[f'{r}_gmax'][-1]:.4f}, evol {h[f'{r}_evol'][-1]:+.5f}"
                 for r in ROI_NAMES]
+        if est is not None and est.upper:
+            out.append("  reduced model's estimated error (upper bound): " + ", ".join(
+                f"{g} {est.estimated[g]:.2%} ({est.upper[g]:.2%})" for g in est.upper))
+        if est is not None and est.reasons:
+            out.append("  not trusted: " + "; ".join(est.reasons))
         if self.errors is not None:
             out.append("against the FE (max error / peak |FE|): "
                        + ", ".join(f"{k} {v:.2%}" for k, v in self.errors.items()))
@@ -56,41 +75,67 @@ def require_converged(sol: ReducedSolution, name: str) -> ReducedSolution:
     return sol
 
 
-def envelope_warnings(profile: Profile, meta: dict) -> list[str]:
-    """The training-envelope bounds that ``profile`` exceeds."""
+def envelope_warnings(profile: Profile, meta: dict, times: np.ndarray) -> list[str]:
+    """The training-envelope bounds that ``profile`` exceeds on the model's grid ``times``."""
     env = meta.get("envelope", {})
     out = []
-    a_max = float(np.max(profile(np.linspace(0, profile.duration, 201))))
+    a = profile(times)
+    a_max, rate = float(np.max(a)), grid_rate(a, times)
     if "A0" in env and a_max > env["A0"] * (1 + 1e-9):
         out.append(f"peak activation {a_max:.3g} exceeds the training maximum A0 = {env['A0']}")
-    if "rate" in env and profile.max_rate() > env["rate"] * (1 + 1e-9):
-        out.append(f"activation rate {profile.max_rate():.3g} per unit t/T exceeds the training "
-                   f"maximum {env['rate']:.3g}")
+    if "rate" in env and rate > env["rate"] * (1 + 1e-9):
+        out.append(f"activation rate {rate:.3g} per unit t/T exceeds the training maximum "
+                   f"{env['rate']:.3g}")
     return out
 
 
 def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = False,
-          verify: bool = False) -> QueryResult:
-    """Run ``spec`` through the saved reduced model; write its time series (and plot)."""
+          verify: bool = False, fallback: bool = True) -> QueryResult:
+    """Run ``spec`` through the saved reduced model and write ``OUT/query/<name>/``:
+    ``timeseries.csv`` and ``meta.json`` (``source``, the estimate, whether it converged).
+    When the reduced answer cannot be trusted (not converged, or an estimated error beyond
+    its target) and ``fallback``, the FE runs instead, and its answer is written."""
     rom = load_reductor(rom_file, fom).reduce()
     meta = read_meta(rom_file)
     profile = get_profile(spec, duration=float(fom.cfg["time"]["duration"]))
-    for w in envelope_warnings(profile, meta):
+    for w in envelope_warnings(profile, meta, rom.times):
         warnings.warn(f"query outside the training envelope: {w}", stacklevel=2)
         log.warning(f"warning: query outside the training envelope: {w}")
-    sol = require_converged(rom.solve_exported(profile), profile.name)
+    sol = rom.solve_exported(profile)
+    est = sol.estimate
+    trusted = sol.all_converged and est is not None and est.trusted
+    history, source, fe = sol.history, "rom", None
+    if not trusted and fallback:
+        why = "; ".join(est.reasons) if est is not None and est.reasons else (
+            "it did not converge" if not sol.all_converged else "it has no error estimate")
+        log.warning(f"the reduced answer is not trusted ({why}): running the FE instead")
+        from .snapshots import fe_snapshots
+
+        fe = fe_snapshots(fom, profile)
+        history, source = fe.history, "fe"
     folder = Path(out) / "query" / profile.name
-    sol.history.to_csv(folder / "timeseries.csv")
-    log.info(f"reduced model, {rom.n_modes} modes: {sol.wall_s:.2f} s including JIT "
-             f"compilation (cached on disk for the next query); wrote "
-             f"{folder / 'timeseries.csv'}")
+    history.to_csv(folder / "timeseries.csv")
+    write_json(folder / "meta.json", query_meta(profile, sol, source, rom.n_modes))
+    log.info(f"wrote {folder / 'timeseries.csv'} (from the {source}; the reduced solve took "
+             f"{sol.wall_s:.2f} s including loading its compiled program)")
     if plot:
-        log.info(f"wrote {plot_history(sol.history, profile.name, folder / 'query.png')}")
-    errors = verify_against_fe(fom, profile, sol) if verify else None
-    return QueryResult(profile, sol, folder, errors)
+        log.info(f"wrote {plot_history(history, profile.name, folder / 'query.png', source)}")
+    errors = None
+    if verify:
+        errors = verify_against_fe(fom, profile, sol, fe)
+    return QueryResult(profile, sol, history, source, folder, errors)
 
 
-def plot_history(h: History, name: str, path: Path) -> Path:
+def query_meta(profile: Profile, sol: ReducedSolution, source: str, modes: int) -> dict:
+    """What a query's ``meta.json`` records: where the answer is from and why."""
+    est = sol.estimate
+    return {"profile": {"name": profile.name, "family": profile.family, "A0": profile.A0},
+            "source": source, "converged": sol.all_converged, "modes": modes,
+            "rom_wall_s": sol.wall_s,
+            "estimate": None if est is None else est.as_dict()}
+
+
+def plot_history(h: History, name: str, path: Path, source: str = "rom") -> Path:
     """Force and the RoIs' ε1 and p against time, as a PNG."""
     import matplotlib
 
@@ -99,7 +144,8 @@ def plot_history(h: History, name: str, path: Path) -> Path:
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
     axes[0].plot(h.times, h.force, color="k")
-    axes[0].set(xlabel="time t (s)", ylabel="force (N)", title=f"{name}: force (reduced model)")
+    who = "reduced model" if source == "rom" else "FE"
+    axes[0].set(xlabel="time t (s)", ylabel="force (N)", title=f"{name}: force ({who})")
     for r in ROI_NAMES:
         axes[1].plot(h.times, h[f"{r}_e1"], label=r)
         axes[2].plot(h.times, h[f"{r}_p"], label=r)
@@ -111,11 +157,13 @@ def plot_history(h: History, name: str, path: Path) -> Path:
     return path
 
 
-def verify_against_fe(fom: MuscleModel, profile: Profile, sol: ReducedSolution) -> dict:
-    """The FE on the same profile, and the worst error of each target quantity."""
+def verify_against_fe(fom: MuscleModel, profile: Profile, sol: ReducedSolution,
+                      fe=None) -> dict:
+    """The FE on the same profile (``fe``: already run), and the worst error of each target
+    quantity of the reduced answer."""
     from .snapshots import fe_snapshots
 
-    fe = fe_snapshots(fom, profile)
+    fe = fe_snapshots(fom, profile) if fe is None else fe
     worst = summary(output_errors(sol.history, fe.history))
     log.info(f"wall: FE {fe.wall_s:.1f} s, reduced {sol.wall_s:.2f} s (both with "
              f"compilation; `pennate bench rom` is where speed is measured)")

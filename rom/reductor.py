@@ -1,10 +1,10 @@
 """The Galerkin reductor of the muscle model and the reduced model it builds.
 
 Roles as in pyMOR: :func:`rom.pod.pod` computes a basis, :class:`GalerkinReductor` takes the
-full-order model (``fom``, a :class:`fullfe.model.MuscleModel`) and a basis and builds the
-reduced model (``reduce()``), maps reduced coordinates back (``reconstruct(q)``); the
-:class:`ReducedModel` answers ``solve(mu)`` with the outputs of the full model (force and RoI
-quantities).
+full-order model (``fom``, a :class:`fullfe.model.MuscleModel`), a basis and a cubature and
+builds the reduced model (``reduce()``), maps reduced coordinates back (``reconstruct(q)``);
+the :class:`ReducedModel` answers ``solve(mu)`` with the outputs of the full model (force and
+RoI quantities).
 """
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ from fullfe.materials.laws import Muscle
 from fullfe.model import MuscleModel
 from fullfe.outputs import build_sampler
 
-from .galerkin import DEFAULT_CONTROL, GroupOperator, NewtonControl, ReducedOperator
 from .model import ReducedModel
+from .newton import NewtonControl
+from .operator import CubatureOperator, Points
 from .settings import RomSettings
 
 
@@ -31,29 +32,43 @@ def with_rate_lag(material, lag: float):
 
 
 class GalerkinReductor:
-    """Galerkin projection of ``fom`` onto ``basis`` (n_free, r), orthonormal or not.
+    """Galerkin projection of ``fom`` onto ``basis`` (n_free, r), with a Gauss-point cubature.
 
-    ``weights``: hyper-reduction weights per mesh element (n_elements,), e.g. from
-    :func:`rom.ecsw.ecsw_weights`; ``None``: every element, weight 1 (plain Galerkin). The
-    reduced model evaluates the elements with a positive weight plus the support elements
-    (reaction force) and the RoI elements (pressure, strains), tracking their internal states.
+    ``weights``: the cubature weight (area, cm²) of every Gauss point, (n_elements, 4), e.g.
+    from :func:`rom.cubature.cubature_weights`; ``None``: every point with its exact weight
+    (plain Galerkin). The reduced model evaluates the points with a positive weight in Newton,
+    plus, for the outputs, every point of the bottom-support elements (the reaction force) and
+    the RoI points (pressure, strains), whose internal states it tracks. ``indicator``:
+    ``(extra_modes, weights)``, the enrichment of the basis and the independent second
+    cubature of the error indicator (:mod:`rom.indicator`), or None.
     """
 
-    def __init__(self, fom: MuscleModel, basis: np.ndarray, weights: np.ndarray | None = None):
+    def __init__(self, fom: MuscleModel, basis: np.ndarray, weights: np.ndarray | None = None,
+                 indicator: tuple[np.ndarray, np.ndarray] | None = None):
         self.fom, self.problem = fom, fom.problem
         self.free = ~self.problem.constrained()
         basis = np.asarray(basis, dtype=float)
         if basis.ndim != 2 or basis.shape[0] != self.free.sum():
             raise ValueError(f"basis must be (n_free={self.free.sum()}, r), got {basis.shape}")
-        n_elem = self.problem.mesh.t.shape[1]
-        weights = np.ones(n_elem) if weights is None else np.asarray(weights, dtype=float)
-        if weights.shape != (n_elem,) or np.any(weights < 0) or not np.all(np.isfinite(weights)):
-            raise ValueError(f"weights must be (n_elements={n_elem},), finite and >= 0")
+        self.dNdX, self.wdet = quad_geometry(self.problem.mesh)
+        weights = self.wdet.copy() if weights is None else np.asarray(weights, dtype=float)
+        if weights.shape != self.wdet.shape or np.any(weights < 0) or not np.all(
+                np.isfinite(weights)):
+            raise ValueError(f"weights must be (n_elements, 4) = {self.wdet.shape} cubature "
+                             f"weights, finite and >= 0")
         self.basis, self.weights = basis, weights
+        self.indicator = indicator  # (extra modes (n_free, m), their cubature weights)
+        self.error_model = None  # rom.calibration.ErrorModel, once calibrated
+        self.envelope: dict = {}  # the training histories' largest level and rate
         self.groups = self.problem.groups()
         self.belly = next(i for i, g in enumerate(self.groups) if "belly" in g.name)
         self.sampler = build_sampler(self.problem.mesh, fom.geometry,
                                      self.groups[self.belly].elements, fom.sites)
+
+    @property
+    def n_points(self) -> int:
+        """Gauss points with a positive weight (those Newton evaluates)."""
+        return int(np.count_nonzero(self.weights))
 
     def reconstruct(self, q: np.ndarray) -> np.ndarray:
         """Nodal displacements (..., n_nodes, 2) of reduced coordinates ``q`` (..., r)."""
@@ -67,74 +82,87 @@ class GalerkinReductor:
         u = np.asarray(u).reshape(np.shape(u)[:-2] + (-1,))
         return np.linalg.lstsq(self.basis, u[..., self.free].T, rcond=None)[0].T
 
-    def full_basis(self) -> np.ndarray:
-        """The basis on all dofs (ndof, r), zero rows at the supports."""
-        phi = np.zeros((self.free.size, self.basis.shape[1]))
-        phi[self.free] = self.basis
+    def full_basis(self, basis: np.ndarray | None = None) -> np.ndarray:
+        """The basis (or ``basis``) on all dofs (ndof, r), zero rows at the supports."""
+        basis = self.basis if basis is None else basis
+        phi = np.zeros((self.free.size, basis.shape[1]))
+        phi[self.free] = basis
         return phi
 
-    def evaluated(self, g: int) -> tuple[np.ndarray, np.ndarray]:
-        """Group-local indices of the elements group ``g`` evaluates (those with a positive
-        weight first), and their RoI rows."""
-        grp = self.groups[g]
-        keep = self.weights[grp.elements] > 0
-        keep |= self._force_coefficients(grp.elements).any(axis=1)
-        roi = np.zeros(grp.elements.size, dtype=bool)
-        if g == self.belly:
-            for e, _, _ in self.sampler.roi_index.values():
-                roi[e] = True
-        local = np.flatnonzero(keep | roi)
-        local = local[np.argsort(self.weights[grp.elements[local]] == 0, kind="stable")]
-        return local, np.flatnonzero(roi[local])
+    def points(self, elements: np.ndarray, local: np.ndarray, weight: np.ndarray,
+               basis: np.ndarray | None = None) -> Points:
+        """The :class:`Points` of Gauss point ``local[i]`` of element ``elements[i]``."""
+        phi = self.full_basis(basis)[element_dofs(self.problem.mesh)[elements]]
+        return Points(jnp.asarray(phi), jnp.asarray(self.dNdX[elements]),
+                      jnp.asarray(self.wdet[elements]), jnp.asarray(np.eye(4)[local]),
+                      jnp.asarray(weight, dtype=float))
 
-    def _force_coefficients(self, elements: np.ndarray) -> np.ndarray:
-        """1 at the element dofs that are the bottom support's y dofs (the force output)."""
-        bottom = self.fom.force_dofs()
-        return np.isin(element_dofs(self.problem.mesh)[elements], bottom).astype(float)
+    def roi_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """(belly-local element, local point) of every RoI Gauss point, each once."""
+        pairs = np.unique(np.concatenate([np.stack([e, q], axis=1) for e, q, _ in
+                                          self.sampler.roi_index.values()]), axis=0)
+        return pairs[:, 0], pairs[:, 1]
 
-    def reduce(self, control: NewtonControl | None = None,
-               rate_lag: float | None = None, bucket: int = 8) -> ReducedModel:
-        """The reduced model. ``control`` and ``rate_lag`` (the lag of the fibre stretch rate,
-        s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
-        ``bucket``: the evaluated elements are padded (weight 0) to a multiple of it, so that
-        models of similar size (e.g. the folds of a cross-validation) share one JIT
-        compilation."""
+    def _force_points(self, g: int) -> tuple[Points, np.ndarray]:
+        """Every point of group ``g``'s bottom-support elements (exact weights) and, per
+        point, 1 at the element dofs that are the support's y dofs."""
+        elems = self.groups[g].elements
+        mask = np.isin(element_dofs(self.problem.mesh)[elems], self.fom.force_dofs())
+        on = elems[mask.any(axis=1)]
+        e, q = np.repeat(on, 4), np.tile(np.arange(4), on.size)
+        m = np.isin(element_dofs(self.problem.mesh)[e], self.fom.force_dofs()).astype(float)
+        return self.points(e, q, self.wdet[e, q]), jnp.asarray(m)
+
+    def _selected(self, grp, weights, bucket: int | None):
+        """The group's points of positive weight: (elements, local points, weights), padded
+        with weight-0 copies to a multiple of ``bucket`` when given."""
+        e, q = np.nonzero(weights[grp.elements] > 0)
+        el, w = grp.elements[e], weights[grp.elements[e], q]
+        if bucket and e.size:
+            pad = (-e.size) % bucket
+            el, q, w = (np.concatenate([x, np.repeat(x[:1], pad)]) for x in (el, q, w))
+            w[w.size - pad:] = 0.0
+        return el, q, w
+
+    def operator(self, rate_lag: float, bucket: int | None = None) -> CubatureOperator:
+        """The :class:`~rom.operator.CubatureOperator` (materials with the rate lag).
+        ``bucket``: pad every point set to a multiple of it with points of weight 0, so that
+        models of similar size (a greedy's iterations, cross-validation folds) share one
+        compilation; a query's model is not padded."""
+        newton, force, masks = [], [], []
+        for g, grp in enumerate(self.groups):
+            newton.append(self.points(*self._selected(grp, self.weights, bucket)))
+            pts, mask = self._force_points(g)
+            force.append(pts)
+            masks.append(mask)
+        re, rq = self.roi_points()
+        belly = self.groups[self.belly].elements
+        roi = self.points(belly[re], rq, self.wdet[belly[re], rq])
+        materials = tuple(with_rate_lag(g.material, rate_lag) for g in self.groups)
+        return CubatureOperator(materials, tuple(newton), tuple(force), tuple(masks), roi,
+                                float(self.problem.thickness), self.belly,
+                                self._indicator_points(bucket))
+
+    def _indicator_points(self, bucket: int | None) -> tuple:
+        """Per group the indicator cubature's points, on the enriched basis (``()`` without
+        an indicator)."""
+        if self.indicator is None:
+            return ()
+        extra, w = self.indicator
+        enriched = np.concatenate([self.basis, extra], axis=1)
+        return tuple(self.points(*self._selected(grp, w, bucket), enriched)
+                     for grp in self.groups)
+
+    def reduce(self, control: NewtonControl | None = None, rate_lag: float | None = None,
+               bucket: int | None = None) -> ReducedModel:
+        """The reduced model. ``control`` and ``rate_lag`` (the lag of the fibre stretch
+        rate, s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
+        ``bucket``: see :meth:`operator`."""
         settings = RomSettings.from_config(self.fom.cfg)
-        if control is None:
-            control = DEFAULT_CONTROL._replace(xtol=settings.xtol)
+        control = control or NewtonControl(xtol=settings.xtol)
         lag = float(settings.rate_lag if rate_lag is None else rate_lag)
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")
-        dNdX, wdet = quad_geometry(self.problem.mesh)
-        phi = self.full_basis()
-        dofs = element_dofs(self.problem.mesh)
-        groups, rois, n_weighted = [], [], []
-        for g, grp in enumerate(self.groups):
-            local, roi = self.evaluated(g)
-            mask = np.zeros(local.size, dtype=bool)
-            mask[roi] = True
-            n_w = int(np.count_nonzero(self.weights[grp.elements[local]] > 0))
-            # pad each block to a multiple of `bucket` rows of weight 0 (copies of an evaluated
-            # element, no force, not a RoI): models of similar size share one compilation
-            rows, keep = [], []
-            for block in (slice(0, n_w), slice(n_w, None)):
-                b = local[block]
-                pad = (-b.size) % bucket if b.size else 0
-                rows.append(np.concatenate([b, np.full(pad, local[0])]))
-                keep.append(np.concatenate([np.ones(b.size, bool), np.zeros(pad, bool)]))
-            rows, keep = np.concatenate(rows), np.concatenate(keep)
-            roi_mask = np.zeros(rows.size, dtype=bool)
-            roi_mask[np.flatnonzero(keep)] = mask
-            el = grp.elements[rows]
-            n_weighted.append(n_w + ((-n_w) % bucket if n_w else 0))
-            groups.append(GroupOperator(
-                phi=jnp.asarray(phi[dofs[el]]), dNdX=jnp.asarray(dNdX[el]),
-                wdet=jnp.asarray(wdet[el]), weight=jnp.asarray(self.weights[el] * keep),
-                force=jnp.asarray(self._force_coefficients(el) * keep[:, None]),
-                roi=jnp.asarray(np.flatnonzero(roi_mask))))
-            rois.append(rows[roi_mask])
-        materials = tuple(with_rate_lag(g.material, lag) for g in self.groups)
-        op = ReducedOperator(materials, tuple(groups), float(self.problem.thickness),
-                             tuple(n_weighted))
-        return ReducedModel(op, self.fom.times(), self.sampler, rois[self.belly], self.belly,
-                            self.fom.geometry.fibre_direction(), control, self)
+        return ReducedModel(self.operator(lag, bucket), self.fom.times(), self.sampler,
+                            self.roi_points(), self.fom.geometry.fibre_direction(), control,
+                            self)

@@ -32,17 +32,26 @@ class RomSettings:
     ``training``: the Table-4 profiles (names) whose FE snapshots train the model;
     ``modes``: POD modes (``None``: as many as ``pod_rtol`` keeps); ``pod_rtol``: keep the
     modes with singular value above it times the first; ``normalize``: unit-norm snapshots;
-    ``ecsw_rtol``: relative training residual of the hyper-reduction's greedy NNLS;
-    ``rate_lag``: the lag of the fibre stretch rate (s); ``xtol``: Newton's step tolerance.
+    ``cubature_rtol``: relative training residual of the empirical cubature's greedy NNLS;
+    ``cubature_stride``: every how many steps of a training history the cubature is fitted;
+    ``rate_lag``: the lag of the fibre stretch rate (s); ``xtol``: Newton's step tolerance;
+    ``indicator_modes``: the extra POD modes of the error indicator; ``greedy_budget``: FE runs
+    the greedy training may add; ``greedy_candidates``: histories it screens;
+    ``greedy_per_iteration``: FE runs per iteration (in parallel).
     """
 
     training: tuple[str, ...]
     modes: int | None
     pod_rtol: float
     normalize: bool
-    ecsw_rtol: float
+    cubature_rtol: float
+    cubature_stride: int
     rate_lag: float
     xtol: float
+    indicator_modes: int
+    greedy_budget: int
+    greedy_candidates: int
+    greedy_per_iteration: int
 
     def __post_init__(self):
         from fullfe.profiles import get_profile
@@ -60,9 +69,14 @@ class RomSettings:
         _positive(self.pod_rtol, "pod_rtol")
         if not isinstance(self.normalize, bool):
             raise ValueError(f"'rom.normalize' must be true or false, got {self.normalize!r}")
-        _positive(self.ecsw_rtol, "ecsw_rtol")
+        _positive(self.cubature_rtol, "cubature_rtol")
+        _positive(self.cubature_stride, "cubature_stride", integer=True)
         _positive(self.rate_lag, "rate_lag", zero=True)
         _positive(self.xtol, "xtol")
+        _positive(self.indicator_modes, "indicator_modes", integer=True)
+        _positive(self.greedy_budget, "greedy_budget", integer=True, zero=True)
+        _positive(self.greedy_candidates, "greedy_candidates", integer=True)
+        _positive(self.greedy_per_iteration, "greedy_per_iteration", integer=True)
 
     @classmethod
     def from_config(cls, cfg: dict[str, Any]) -> RomSettings:

@@ -1,8 +1,8 @@
 """Training a reduced model from FE results: POD of the snapshots, then the hyper-reduction.
 
 What ``pennate rom train`` runs (the command line lives in ``analysis.cli``): the FE snapshots
-of the training profiles (from ``OUT/fe``), POD, ECSW, saved to ``OUT/rom/rom.npz`` with its
-provenance, its settings and its training envelope.
+of the training profiles (from ``OUT/fe``), POD, the Gauss-point empirical cubature, saved to
+``OUT/rom/rom.npz`` with its provenance, its settings and its training envelope.
 """
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import logging
 import time
 from pathlib import Path
 
+import numpy as np
+
 from fullfe.io import read_json
 from fullfe.model import MuscleModel
-from fullfe.profiles import get_profile
 
-from .ecsw import ecsw_weights
-from .io import save_reductor
+from .cubature import cubature_weights, training_forces
 from .pod import pod
 from .reductor import GalerkinReductor
 from .settings import RomSettings
@@ -32,30 +32,54 @@ def rom_path(out: Path) -> Path:
     return Path(out) / "rom" / "rom.npz"
 
 
-def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: bool = False):
-    """POD of the snapshots ``snaps`` and ECSW: ``(reductor, meta)``."""
+def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: bool = False,
+        cache: dict | None = None):
+    """POD of the snapshots ``snaps`` and the empirical cubature: ``(reductor, meta)``.
+    ``cache``: the training point forces of histories already seen (by name), reused."""
     say = (lambda *_: None) if quiet else log.info
     free = ~fom.problem.constrained()
-    basis, sv = pod(snapshot_matrix(snaps, free, settings.normalize), modes=settings.modes,
-                    rtol=settings.pod_rtol)
+    extra = settings.indicator_modes
+    both, sv = pod(snapshot_matrix(snaps, free, settings.normalize),
+                   modes=None if settings.modes is None else settings.modes + extra,
+                   rtol=settings.pod_rtol)
+    r = both.shape[1] - extra if settings.modes is not None else max(1, both.shape[1] - extra)
+    basis, extra_modes = both[:, :r], both[:, r:]
     decay = sv / sv[0]
     say(f"POD of {sum(s.u.shape[0] for s in snaps)} snapshots ({len(snaps)} profiles): "
         f"{basis.shape[1]} modes; singular values / first: "
         + ", ".join(f"{k}: {decay[k - 1]:.1e}" for k in SINGULAR_REPORTED if k <= decay.size))
     t0 = time.perf_counter()
-    weights, info = ecsw_weights(GalerkinReductor(fom, basis), snaps, rtol=settings.ecsw_rtol,
-                                 progress=not quiet)
-    say(f"ECSW: {info['sampled'].size} of {weights.size} elements sampled, training residual "
-        f"{info['residual']:.2e} ({time.perf_counter() - t0:.0f} s)")
-    T = float(fom.cfg["time"]["duration"])
-    profs = [get_profile(s.name, duration=T) for s in snaps]
+    forces = training_forces(fom, snaps, settings.cubature_stride, cache)
+    weights, info = cubature_weights(GalerkinReductor(fom, basis), forces,
+                                     settings.cubature_rtol)
+    say(f"empirical cubature: {info['points']} of {weights.size} Gauss points "
+        f"({info['elements']} elements), training residual {info['residual']:.2e} "
+        f"({time.perf_counter() - t0:.0f} s)")
+    indicator = None
+    if extra_modes.shape[1]:  # the indicator's second, independent cubature (rom.indicator)
+        w2, info2 = cubature_weights(GalerkinReductor(fom, both), forces,
+                                     settings.cubature_rtol, exclude=weights > 0)
+        indicator = (extra_modes, w2)
+        say(f"indicator cubature: {info2['points']} other points, {extra_modes.shape[1]} "
+            f"extra modes, training residual {info2['residual']:.2e}")
     meta = {"training_profiles": [s.name for s in snaps], "modes": int(basis.shape[1]),
-            "settings": settings.as_dict(), "ecsw_residual": info["residual"],
-            "n_elements": int(weights.size), "product": "euclidean (free dofs)",
-            "singular_values": sv.tolist(),
-            "envelope": {"A0": max(p.A0 for p in profs),
-                         "rate": max(p.max_rate() for p in profs)}}
-    return GalerkinReductor(fom, basis, weights), meta
+            "settings": settings.as_dict(), "cubature_residual": info["residual"],
+            "cubature_elements": info["elements"], "n_elements": int(fom.mesh.t.shape[1]),
+            "product": "euclidean (free dofs)", "singular_values": sv.tolist(),
+            "envelope": envelope(snaps)}
+    return GalerkinReductor(fom, basis, weights, indicator), meta
+
+
+def grid_rate(activation: np.ndarray, times: np.ndarray) -> float:
+    """The largest |da/dt̄| of activation samples on a time grid (t̄ = t/T)."""
+    s = (times - times[0]) / (times[-1] - times[0])
+    return float(np.max(np.abs(np.diff(activation) / np.diff(s)), initial=0.0))
+
+
+def envelope(snaps: list[Snapshots]) -> dict[str, float]:
+    """The training histories' largest activation and largest rate (on their grid)."""
+    return {"A0": float(max(np.max(s.activation) for s in snaps)),
+            "rate": max(grid_rate(s.activation, s.times) for s in snaps)}
 
 
 def fe_results(fom: MuscleModel, out: Path, profiles) -> list[Snapshots]:
@@ -78,12 +102,19 @@ def fe_results(fom: MuscleModel, out: Path, profiles) -> list[Snapshots]:
 
 
 def train(fom: MuscleModel, out: Path, settings: RomSettings | None = None) -> Path:
-    """Train on the FE results under ``out/fe`` and save ``out/rom/rom.npz``; ``settings``
-    default to the model configuration's ``[rom]``."""
+    """What ``pennate rom train`` runs: the greedy training from the FE results under
+    ``out/fe`` (the configuration's training profiles first), the error model calibrated on
+    the other Table-4 results there, saved to ``out/rom/rom.npz``. ``settings`` default to
+    the model configuration's ``[rom]``."""
+    from fullfe.profiles import PROFILE_NAMES
+
+    from .evaluate import settings_key, train_and_calibrate
+
     settings = settings or RomSettings.from_config(fom.cfg)
-    reductor, meta = fit(fom, fe_results(fom, out, settings.training), settings)
+    found = [n for n in PROFILE_NAMES if (Path(out) / "fe" / n / "snapshots.npz").is_file()]
+    names = list(dict.fromkeys([*settings.training, *found]))
+    snaps = dict(zip(names, fe_results(fom, out, names), strict=True))
     path = rom_path(out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_reductor(path, reductor, **meta)
-    log.info(f"saved {path}")
+    train_and_calibrate(fom, Path(out), settings, snaps, path,
+                        settings_key(fom, settings, settings.training))
     return path

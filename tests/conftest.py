@@ -22,12 +22,14 @@ E2E_PROFILES = "L_A0.5,NL10_A0.5,NL10_A0.1"
 @pytest.fixture(scope="session")
 def e2e(tmp_path_factory):
     """`pennate reproduce` end to end on a coarse model (8 steps, three profiles, a reduced
-    model of 8 modes on two of them): ``(out folder, stdout)``. Shared by the tests of the
-    pipeline, the report in a browser and the README's reduced-model example."""
+    model of 8 modes trained on two of them, no greedy runs: test_rom_cli has them): ``(out folder,
+    stdout)``. Shared by the tests of the pipeline, the report in a browser and the README's
+    reduced-model example."""
     from analysis.reproduce import reproduce
 
     out = tmp_path_factory.mktemp("e2e") / "out"
-    cfg = coarse_config(steps=8, rom={"training": ["L_A0.5", "NL10_A0.1"], "modes": 8})
+    cfg = coarse_config(steps=8, rom={"training": ["L_A0.5", "NL10_A0.1"], "modes": 8,
+                                      "indicator_modes": 4, "greedy_budget": 0})
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
         status = reproduce(out, cfg, profiles=E2E_PROFILES, jobs=1)

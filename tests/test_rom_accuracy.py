@@ -6,9 +6,7 @@ import pytest
 
 from fullfe.model import build_model
 from fullfe.profiles import get_profile
-from rom.ecsw import replay_contributions
 from rom.errors import TARGETS, output_errors, summary
-from rom.reductor import GalerkinReductor
 from rom.settings import RomSettings
 from rom.snapshots import fe_snapshots
 from rom.train import fit
@@ -67,16 +65,24 @@ def test_a_history_that_falls_is_within_the_force_target(trained):
 
 
 def test_fibre_and_rest_contributions_cancel_only_in_sum(trained):
-    """MODEL.md's pitfall: at a reduced equilibrium the reduced internal force is ~0 (a fit of
-    it is degenerate), while its fibre and rest blocks are not."""
+    """The reduced model's notes (fullfe/MODEL.md): at an FE equilibrium the projected
+    internal force is ~0 (a fit of it alone is degenerate), while its fibre and rest blocks
+    are not: they cancel only in sum (the cubature fits them apart)."""
     fom, train, reductor, _ = trained
-    rom = GalerkinReductor(fom, reductor.basis).reduce(bucket=1)  # every element, unpadded
+    from fullfe.assembly import element_dofs
+    from rom.cubature import all_points, point_forces
+
     s = train[-1]
-    q = rom.solve(s.name).q
-    fib, rest = (np.concatenate([np.asarray(g[b]) for g in replay_contributions(
-        rom.op, s.times, s.activation, q)], axis=1) for b in (0, 1))
-    total = (fib + rest).sum(axis=1)[-1]
-    assert np.linalg.norm(fib.sum(axis=1)[-1]) > 1e3 * np.linalg.norm(total)
+    forces = point_forces(fom, s, stride=1)
+    phi, dofs = reductor.full_basis(), element_dofs(fom.mesh)
+    k = len(s.times) // 2
+    a = s.activation[k + 1]  # point_forces keeps steps 1, 2, ...: row k is step k + 1
+    total, fibre = 0.0, 0.0
+    for (_, _, e, _), f in zip(all_points(fom), forces, strict=True):
+        proj = np.einsum("bpj,pjr->br", f[k].astype(float), phi[dofs[e]])
+        fibre = fibre + proj[1] + a * proj[2]
+        total = total + proj[0] + proj[1] + a * proj[2]
+    assert np.linalg.norm(fibre) > 1e3 * np.linalg.norm(total)
 
 
 @pytest.mark.slow

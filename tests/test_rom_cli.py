@@ -1,6 +1,8 @@
-"""`pennate rom train` / `pennate query` operations on a tiny model."""
+"""`pennate rom train` / `pennate query` on a tiny model: provenance, the greedy training,
+the calibrated error model, the FE fallback of an untrusted answer."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -17,51 +19,83 @@ from rom.train import rom_path, train
 from .helpers import coarse_config
 
 TRAIN = ("L_A0.1", "L_A0.5", "NL10_A0.1", "NL10_A0.5")
+CALIBRATION = ("L_A0.3", "L_A1.0", "NL5_A0.3", "NL5_A0.7", "NL10_A0.3", "NL10_A0.7")
+ROM = {"modes": 12, "indicator_modes": 4, "greedy_budget": 2, "greedy_candidates": 4,
+       "training": list(TRAIN)}
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("romcli")
-    cfg = coarse_config(steps=10)
+    cfg = coarse_config(steps=10, rom=ROM)
     fom = build_model(cfg)
-    assert run_sweep([get_profile(p) for p in TRAIN], cfg, out, jobs=1) == []
-    settings = RomSettings.from_config(cfg).replace(training=TRAIN, modes=12)
-    train(fom, out, settings)
+    assert run_sweep([get_profile(p) for p in TRAIN + CALIBRATION], cfg, out, jobs=2) == []
+    train(fom, out)
     return fom, out
 
 
-def test_train_writes_provenance(trained):
+def test_train_writes_provenance_and_calibration(trained):
     fom, out = trained
     meta = read_meta(rom_path(out))
     assert meta["config_hash"] == fom.hash and meta["modes"] == 12
-    assert meta["training_profiles"] == list(TRAIN) and meta["settings"]["modes"] == 12
-    assert meta["envelope"] == {"A0": 0.5, "rate": pytest.approx(5.0)}
+    assert meta["training_profiles"][:4] == list(TRAIN) and meta["settings"]["modes"] == 12
+    assert meta["greedy"]["fe_runs"] == 2 and len(meta["greedy"]["iterations"]) == 2
+    assert len(meta["calibration"]["histories"]) >= 6  # greedy's and the held-out Table 4
     assert meta["config"] == fom.cfg
-    assert load_rom(out).n_modes == 12  # rebuilt from the file alone
+    model = load_rom(out)  # rebuilt from the file alone, error model included
+    assert model.n_modes == 12 and model.reductor.error_model is not None
 
 
-def test_query_matches_fe_columns_and_force(trained):
+def test_query_matches_fe_columns_and_records_its_source(trained):
     fom, out = trained
     res = query(fom, "NL10_A0.3", rom_path(out), out, verify=True)
-    path = out / "query" / "NL10_A0.3" / "timeseries.csv"
-    with open(path) as f:
+    folder = out / "query" / "NL10_A0.3"
+    with open(folder / "timeseries.csv") as f:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == COLUMNS and len(rows) == 12
     assert np.allclose([float(r[0]) for r in rows[1:]], fom.times())
-    assert res.errors["force"] < 0.05  # an interpolating query, 12 modes, tiny model
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["source"] == res.source and meta["converged"] is True
+    est = meta["estimate"]
+    # the estimate is the reduced answer's; the FE answers when it is not trusted
+    assert set(est["upper"]) == {"force", "strain", "p"}
+    assert est["trusted"] == (res.source == "rom") and res.trusted
+    assert res.errors["force"] < 0.05  # the reduced answer's: 12 modes, tiny model
     assert res.lines()[0].startswith("NL10_A0.3: peak force")
+
+
+def test_an_untrusted_answer_goes_to_the_fe(trained, tmp_path):
+    """A model without an error model can never be trusted: the query runs the FE (and
+    writes its answer); with --no-fallback it returns the reduced answer, marked."""
+    fom, out = trained
+    bare = load_rom(out).reductor
+    bare.error_model = None
+    from rom.io import save_reductor
+
+    path = save_reductor(tmp_path / "bare.npz", bare, **{k: v for k, v in read_meta(
+        rom_path(out)).items() if k not in ("format", "config_hash", "config", "version",
+                                            "packages", "n_modes", "n_points")})
+    res = query(fom, "L_A0.3", path, tmp_path)
+    assert res.source == "fe" and res.trusted
+    fe_force = np.array([float(r[2]) for r in list(csv.reader(open(
+        tmp_path / "query" / "L_A0.3" / "timeseries.csv")))[1:]])
+    np.testing.assert_allclose(fe_force, res.history.force, rtol=1e-9)
+    raw = query(fom, "L_A0.3", path, tmp_path, fallback=False)
+    assert raw.source == "rom" and not raw.trusted and "UNTRUSTED" in raw.lines()[0]
+    meta = json.loads((tmp_path / "query" / "L_A0.3" / "meta.json").read_text())
+    assert meta["source"] == "rom" and meta["estimate"]["trusted"] is False
 
 
 def test_envelope_warning(trained):
     fom, out = trained
     meta = read_meta(rom_path(out))
-    assert envelope_warnings(get_profile("NL10_A0.3"), meta) == []
-    msgs = envelope_warnings(get_profile("NL10_A1.0"), meta)
-    assert any("A0 = 0.5" in m for m in msgs)
-    assert any("rate" in m for m in envelope_warnings(get_profile("nonlinear:k=20,A0=0.5"),
-                                                        meta))
-    with pytest.warns(UserWarning, match="training envelope"):
-        query(fom, "L_A1.0", rom_path(out), out)
+    t = fom.times()
+    top = meta["envelope"]["A0"]
+    assert envelope_warnings(get_profile("linear:A0=0.05"), meta, t) == []
+    msgs = envelope_warnings(get_profile("linear:A0=1.0"), meta, t)
+    assert top >= 1.0 or any(f"A0 = {top}" in m for m in msgs)
+    assert any("rate" in m for m in envelope_warnings(get_profile("nonlinear:k=40,A0=1.0"),
+                                                        meta, t))
 
 
 def test_train_without_fe_results_is_a_clear_error(tmp_path, trained):
@@ -72,15 +106,16 @@ def test_train_without_fe_results_is_a_clear_error(tmp_path, trained):
 
 def test_train_refuses_results_of_another_configuration(trained):
     _, out = trained
-    other = build_model(coarse_config(steps=10, fibre={"sigma_max": 20.0}))
+    other = build_model(coarse_config(steps=10, rom=ROM, fibre={"sigma_max": 20.0}))
     with pytest.raises(ValueError, match="not computed with this configuration"):
-        train(other, out, RomSettings.from_config(other.cfg).replace(training=TRAIN, modes=4))
+        train(other, out)
 
 
 def test_settings_are_validated():
     cfg = coarse_config()
     base = RomSettings.from_config(cfg)
-    for change, match in (({"modes": 0}, "rom.modes"), ({"ecsw_rtol": -1.0}, "rom.ecsw_rtol"),
+    for change, match in (({"modes": 0}, "rom.modes"),
+                          ({"cubature_rtol": -1.0}, "rom.cubature_rtol"),
                           ({"training": ("L_A0.9",)}, "L_A0.9"),
                           ({"training": ("L_A0.1", "L_A0.1")}, "twice"),
                           ({"normalize": "yes"}, "rom.normalize")):

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 
 from fullfe.model import build_model
-from rom import galerkin
-from rom.dynamics import Y, rates, solve
+from rom import dynamics as dyn
+from rom.dynamics import Y, rates
+from rom.newton import NewtonControl
 from rom.reductor import GalerkinReductor
 from rom.snapshots import fe_snapshots
 
-from .helpers import rel
+from .helpers import coarse_config, rel
 
 PROFILE = "NL10_A0.3"
 
@@ -49,36 +50,54 @@ def test_a_step_integrates_the_continuous_prony_form(full_rank):
     second order), and :math:`\ell` follows its implicit-Euler update."""
     _, _, red = full_rank
     model = red.reduce(rate_lag=1e-3)
-    op, ctl = model.op, galerkin.DEFAULT_CONTROL
-    step = jax.jit(galerkin.step, static_argnames="ctl")
-    st, states, *_ = jax.jit(galerkin.start, static_argnames="ctl")(op, 0.0, ctl)
+    op, ctl = model.op, model.control
+    step = jax.jit(dyn.robust_step, static_argnames=("ctl", "activation"))
+    c, st, *_ = jax.jit(dyn.start, static_argnames="ctl")(op, 0.0, ctl)
+    ramp = lambda t: 1.0 * t  # noqa: E731
     for k in range(3):  # build up a history
-        st, states, *_ = step(op, st, states, 0.1, 0.1 * (k + 1), ctl)
+        c, st, *_ = step(op, c, st, 0.1 * k, 0.1 * (k + 1), ramp, ctl)
     h = 1e-3
-    st1, states1, f, fl, it, ok = step(op, st, states, h, 0.305, ctl)
-    assert bool(ok)
-    y = [Y(s, q, f, fl, jnp.asarray(0.0), jnp.asarray(1.0)) for s, q in
-         ((states, st.q), (states1, st1.q))]
-    r0, r1 = (rates(op, yy).states[0] for yy in y)
-    z0, z1 = (s[0].H - s[0].S_dev[:, :, None, :] for s in (states, states1))
+    c1, st1, f, fl, it, cuts, ok = step(op, c, st, 0.3, 0.3 + h, ramp, ctl)
+    assert bool(ok) and int(cuts) == 0
+    y = [Y(s, q, f, fl, jnp.zeros(0), jnp.asarray(0.0), jnp.asarray(0.0), jnp.asarray(1.0))
+         for s, q in ((st, c.q), (st1, c1.q))]
+    r0, r1 = (rates(op, yy).states.newton[0] for yy in y)
+    z0, z1 = (s.newton[0].H - s.newton[0].S_dev[:, None, :] for s in (st, st1))
     mean = 0.5 * (r0.H + r1.H)
     np.testing.assert_allclose((z1 - z0) / h, mean, atol=1e-3 * float(jnp.max(jnp.abs(mean))))
-    lam = states1[0].lam + 1e-3 * r1.lam  # l1 + eps (lambda1 - l1)/eps = lambda1
-    dl = (states1[0].lam - states[0].lam) / h
+    dl = (st1.newton[0].lam - st.newton[0].lam) / h
     np.testing.assert_allclose(dl, r1.lam, rtol=1e-8, atol=1e-12)  # implicit Euler
-    assert float(jnp.max(jnp.abs(lam - states[0].lam))) > 0
+    assert float(jnp.max(jnp.abs(dl))) > 0
 
 
 def test_a_failed_step_is_reported_not_raised(full_rank):
-    """A NaN activation from step 4 on makes every Newton attempt fail there: the solve
-    returns, with that step and all later ones flagged not converged."""
+    """A NaN activation from step 4 on makes every Newton attempt fail there, cut-backs
+    included: the solve returns, with that step and all later ones flagged not converged."""
     _, _, red = full_rank
     model = red.reduce()
     a = np.linspace(0.0, 0.3, model.times.size)
     a[4:] = np.nan
-    out = solve(model.op, jnp.asarray(model.times), jnp.asarray(a), model.control)
+    out = dyn.solve(model.op, jnp.asarray(model.times), jnp.asarray(a), model.control)
     ok = np.asarray(out["converged"])
     assert ok[:4].all() and not ok[4:].any()
+
+
+def test_a_step_it_cannot_solve_is_cut_back(full_rank):
+    """With Newton held to 6 evaluations, the step where the activation jumps from 0 to 1
+    fails at full size; halving it converges. The halves are real shorter steps: the answer
+    is closer to the FE on a 4x finer grid than the FE's own full step is."""
+    fom, _, red = full_rank
+    from fullfe.profiles import Profile
+
+    prof = Profile(name="jump", family="csv", A0=1.0, times=(0.0, 0.2, 0.3, 1.0),
+                   values=(0.0, 0.0, 1.0, 1.0))
+    model = red.reduce(rate_lag=0.0, control=NewtonControl(xtol=1e-8, max_iter=6))
+    sol = model.solve(prof)
+    assert sol.all_converged and sol.cutbacks[3] > 0
+    coarse = fe_snapshots(fom, prof).history.force
+    fine_model = build_model(coarse_config(steps=40))
+    fine = fe_snapshots(fine_model, prof).history.force[::4]
+    assert rel(sol.history.force, fine) < rel(coarse, fine)
 
 
 @pytest.mark.slow
@@ -86,13 +105,13 @@ def test_batched_solve_in_vmap_chunks_equals_single_solves(full_rank):
     _, _, red = full_rank
     model = red.reduce()
     names = ["NL10_A0.3", "L_A0.5", "NL5_A1.0"]
-    many = model.solve_many(names, batch_size=2)  # a chunk of 2 and a remainder of 1
+    many = model.solve_many(names, vectorize=True)  # vmapped, fixed Newton evaluations
     for name, out in zip(names, many, strict=True):
-        one = model.solve(name)
-        np.testing.assert_allclose(out.history.force, one.history.force, rtol=1e-9,
-                                   atol=1e-12)
-        np.testing.assert_allclose(out.history["C_p"], one.history["C_p"], rtol=1e-7,
-                                   atol=1e-10)
+        one = model.solve(name)  # the robust path: the two agree to Newton's tolerance
+        np.testing.assert_allclose(out.history.force, one.history.force, rtol=1e-6,
+                                   atol=1e-9)
+        np.testing.assert_allclose(out.history["C_p"], one.history["C_p"], rtol=1e-5,
+                                   atol=1e-8)
 
 
 def test_time_step_convergence_is_first_order():

@@ -1,11 +1,12 @@
-"""The reduced model with every mode and every element (and no lag of the fibre rate) is
-the full model."""
+"""The reduced model with every mode and every Gauss point at its exact weight (and no lag
+of the fibre rate) is the full model."""
 
 import numpy as np
 import pytest
 
 from fullfe.history import ROI_NAMES
 from fullfe.model import build_model
+from rom.newton import NewtonControl
 from rom.reductor import GalerkinReductor
 from rom.snapshots import fe_snapshots
 
@@ -19,9 +20,10 @@ def full_rank(coarse_cfg):
     fom = build_model(coarse_cfg)
     fe = fe_snapshots(fom, PROFILE)
     reductor = GalerkinReductor(fom, np.eye(int((~fom.problem.constrained()).sum())))
-    # rate_lag = 0: the full model's backward-difference fibre rate, the same discrete equations
-    return fe, reductor, reductor.reduce(rate_lag=0.0).solve(PROFILE)
-
+    # rate_lag = 0: the full model's backward-difference fibre rate, the same discrete
+    # equations; a tight Newton tolerance, so that what remains is the FE's own tolerance
+    control = NewtonControl(xtol=1e-12)
+    return fe, reductor, reductor.reduce(rate_lag=0.0, control=control).solve(PROFILE)
 
 
 def test_full_rank_rom_reproduces_the_fe_force(full_rank):
@@ -36,7 +38,7 @@ def test_full_rank_rom_reproduces_displacements_and_roi_outputs(full_rank):
     assert rel(reductor.reconstruct(rom.q), fe.u) < 5e-9  # measured 7.7e-10
     for roi in ROI_NAMES:
         for q in ("p", "p_hyd", "e1", "gmax", "evol"):
-            # measured at most 4.7e-9 (A, p_hyd): the two Newton tolerances, margin 6x
+            # measured at most 4.3e-9 (A, p_hyd): the FE's Newton tolerance; margin 7x
             assert rel(rom.history[f"{roi}_{q}"], fe.history[f"{roi}_{q}"]) < 3e-8, (roi, q)
 
 
@@ -54,4 +56,6 @@ def test_reductor_refuses_bad_input(coarse_cfg):
     with pytest.raises(ValueError, match="basis"):
         GalerkinReductor(fom, np.eye(n_free + 2))
     with pytest.raises(ValueError, match="weights"):
-        GalerkinReductor(fom, np.eye(n_free), weights=-np.ones(fom.mesh.t.shape[1]))
+        GalerkinReductor(fom, np.eye(n_free), weights=-np.ones((fom.mesh.t.shape[1], 4)))
+    with pytest.raises(ValueError, match="weights"):
+        GalerkinReductor(fom, np.eye(n_free), weights=np.ones(fom.mesh.t.shape[1]))

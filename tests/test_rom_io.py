@@ -13,15 +13,15 @@ def test_round_trip_keeps_basis_weights_and_meta(coarse_cfg, tmp_path):
     fom = build_model(coarse_cfg)
     n_free = int((~fom.problem.constrained()).sum())
     basis = np.random.default_rng(0).standard_normal((n_free, 4))
-    weights = np.zeros(fom.mesh.t.shape[1])
-    weights[[1, 5]] = [0.5, 2.0]
+    weights = np.zeros((fom.mesh.t.shape[1], 4))
+    weights[[1, 5], [0, 3]] = [0.5, 2.0]
     path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, basis, weights),
                          train=["L_A0.1"])
     back = load_reductor(path, fom)
     np.testing.assert_array_equal(back.basis, basis)
     np.testing.assert_array_equal(back.weights, weights)
     meta = read_meta(path)
-    assert meta["train"] == ["L_A0.1"] and meta["n_sampled"] == 2
+    assert meta["train"] == ["L_A0.1"] and meta["n_points"] == 2
     assert meta["config_hash"] == fom.hash
 
 

@@ -82,8 +82,9 @@ def write_rom(folder, name: str, cols, held_out: bool, cv: bool = False) -> None
 
 
 def write_rom_file(path) -> None:
-    meta = {"format": "pennate-rom/1", "training_profiles": TRAINING, "n_modes": 12,
-            "n_sampled": 40, "ecsw_residual": 8.5e-5, "settings": {"ecsw_rtol": 1e-4},
+    meta = {"format": "pennate-rom/2", "training_profiles": TRAINING, "n_modes": 12,
+            "n_points": 40, "cubature_elements": 25, "cubature_residual": 8.5e-5,
+            "settings": {"cubature_rtol": 1e-4},
             "singular_values": list(np.logspace(2, -6, 40)),
             "config_hash": "0123456789abcdef", "envelope": {"A0": 1.0, "rate": 3.0}}
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -238,7 +239,7 @@ def test_report_section_4_tables(rom_out, cfg):
     for head in ("### 4.1", "### 4.2", "### 4.3", "### 4.4", "### 4.5", "### 4.6"):
         assert head in sec
     assert "| POD modes | 12 |" in sec
-    assert "| sampled elements (ECSW, positive weight) | 40 of 200 (20%) |" in sec
+    assert "| Gauss points of the empirical cubature | 40 of 800 (5%), in 25 elements |" in sec
     assert "| held-out profiles | NL10_A0.3 |" in sec and "8.50e-05" in sec
     assert "differs from the FE results'" in sec  # the fake ROM's hash is not the FE's
     assert "| NL5_A0.5 | yes | **2.00%** | 0.00%\u00a0(A) |" in sec

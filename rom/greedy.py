@@ -1,0 +1,176 @@
+r"""Training that covers the what-if families: a weak greedy over candidate histories.
+
+As pyMOR's ``weak_greedy`` and libROM's ``GreedySampler``: start from the configuration's
+training profiles (Table 4), then, per iteration,
+
+1. fit the reduced model (POD, Newton's cubature and the indicator's, :func:`rom.train.fit`;
+   the training states of histories seen before are reused);
+2. screen every candidate with it: its indicator, through the error model calibrated on the
+   iterations so far (before there is one, the raw indicator);
+3. run the FE on the worst ``greedy_per_iteration`` candidates (in parallel), and record,
+   for each, the indicator against its true error (the error model's calibration data: a
+   history the model was not trained on);
+4. add their snapshots to the training set,
+
+until every candidate's upper error bound is within its target, or the budget of FE runs
+(``[rom] greedy_budget``) is spent. The candidates (:func:`candidate_specs`) are histories of
+the random family and a grid of the named families (``fullfe/families.py``), disjoint from
+the validation set (:func:`validation_specs`). Each iteration is logged: the candidate, its
+score, its true error.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fullfe.profiles import get_profile
+from fullfe.progress import Progress
+from fullfe.sweep import run_sweep
+
+from .calibration import ErrorModel
+from .errors import output_errors, summary
+from .indicator import vector
+from .settings import RomSettings
+from .snapshots import Snapshots, load_snapshots
+from .train import fit
+from .trust import GROUP_TARGETS, GROUPS
+
+log = logging.getLogger(__name__)
+
+FAMILY_CANDIDATES = (
+    "power:A0=0.9,n=3", "power:A0=0.5,n=0.5", "step:A0=0.7,onset=0.2,rise=0.05",
+    "step:A0=0.3,onset=0.6,rise=0.1", "step:A0=0.04,onset=0.1,rise=0.2",
+    "rhr:A0=0.9,ramp=0.15,hold=0.3,release=0.15", "rhr:A0=0.4,ramp=0.4,hold=0.2,release=0.3",
+    "risefall:A0=0.8,peak=0.3", "risefall:A0=0.2,peak=0.7", "pulses:A0=0.6,n=2",
+    "pulses:A0=0.9,n=4,duty=0.3", "pulses:A0=0.1,n=6,duty=0.6")
+"""The named families' candidates: fast and slow, early and late, low and high levels."""
+FAMILY_VALIDATION = (
+    "power:A0=0.7,n=2", "power:A0=0.3,n=5", "step:A0=0.5,onset=0.4,rise=0.08",
+    "step:A0=0.9,onset=0.05,rise=0.3", "step:A0=0.02,onset=0.3,rise=0.1",
+    "rhr:A0=0.6,ramp=0.25,hold=0.35,release=0.25", "risefall:A0=0.6,peak=0.5",
+    "risefall:A0=1.0,peak=0.25", "pulses:A0=0.5,n=3", "pulses:A0=0.25,n=5,duty=0.4")
+"""The named families' validation histories (other parameter values than the candidates)."""
+BUCKET = 32
+"""The iterations' point sets are padded to a multiple of this: they share compilations."""
+CANDIDATE_SEEDS = 1000  # random-family seeds of the candidates start here
+VALIDATION_SEEDS = 1  # ... and of the validation set here (1, 2, ...)
+
+
+def candidate_specs(n: int) -> list[str]:
+    """``n`` candidates: the named families' grid, then random histories (seeds from 1000)."""
+    fam = list(FAMILY_CANDIDATES[:n])
+    return fam + [f"random:seed={CANDIDATE_SEEDS + i}" for i in range(n - len(fam))]
+
+
+def validation_specs(n: int = 40) -> list[str]:
+    """``n`` validation histories, none a candidate: the named families' own, then random
+    histories with seeds 1, 2, ..."""
+    fam = list(FAMILY_VALIDATION[:n])
+    return fam + [f"random:seed={VALIDATION_SEEDS + i}" for i in range(n - len(fam))]
+
+
+@dataclass
+class GreedyState:
+    """What the greedy accumulates: the training histories and the calibration pairs."""
+
+    train: list[Snapshots]
+    X: list[np.ndarray] = field(default_factory=list)  # features of the screened FE runs
+    E: list[np.ndarray] = field(default_factory=list)  # their true errors per group
+    names: list[str] = field(default_factory=list)
+    log: list[dict] = field(default_factory=list)
+
+
+def group_errors(approx, ref) -> np.ndarray:
+    """The worst error of each group of :data:`rom.trust.GROUPS`."""
+    worst = summary(output_errors(approx, ref))
+    return np.array([max(worst[q] for q in qs) for qs in GROUPS.values()])
+
+
+def _score(sol, model: ErrorModel | None) -> float:
+    """How far a screened answer may be off, relative to its targets (> 1: beyond them).
+    Without an error model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1)."""
+    if not sol.all_converged or sol.estimate is None or not sol.estimate.indicators:
+        return np.inf
+    if model is None:
+        f = sol.estimate.indicators
+        return 10.0 ** max(f["log_hyper"], f["log_basis"]) / 1e-3
+    return max(sol.estimate.upper[g] / GROUP_TARGETS[g] for g in GROUPS)
+
+
+def error_model(state: GreedyState) -> ErrorModel | None:
+    """The error model of the calibration pairs so far (None with fewer than 4)."""
+    if len(state.X) < 4:
+        return None
+    return ErrorModel.fit(np.stack(state.X), np.stack(state.E))
+
+
+def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
+           cache: dict | None = None, jobs: int | None = None):
+    """Run the weak greedy; returns ``(reductor, meta, state)``, the reductor of the final
+    training set with its error model attached. ``jobs``: processes for an iteration's FE
+    runs (None: one per run, up to the CPUs; 1: in this process)."""
+    cfg = fom.cfg
+    T = float(cfg["time"]["duration"])
+    state, cache = GreedyState(list(seed)), {} if cache is None else cache
+    pool = [s for s in candidate_specs(settings.greedy_candidates)]
+    spent = 0
+    while True:
+        reductor, meta = fit(fom, state.train, settings, quiet=True, cache=cache)
+        reductor.error_model = error_model(state)
+        reductor.envelope = meta["envelope"]
+        if spent >= settings.greedy_budget or not pool:
+            break
+        model = reductor.reduce(bucket=BUCKET)
+        scores, sols = {}, {}
+        with Progress(len(pool), f"greedy screening ({len(state.train)} histories)") as bar:
+            for spec in pool:
+                sols[spec] = model.solve(spec)
+                scores[spec] = _score(sols[spec], reductor.error_model)
+                bar.advance()
+        worst = sorted(pool, key=lambda s: -scores[s])
+        k = min(settings.greedy_per_iteration, settings.greedy_budget - spent)
+        if reductor.error_model is not None and scores[worst[0]] <= 1.0:
+            log.info(f"greedy: every candidate within its targets (worst {worst[0]}: "
+                     f"{scores[worst[0]]:.2f} of its bound): done")
+            break
+        picks = worst[:k]
+        _add(fom, out, state, picks, sols, scores, T, jobs)
+        pool = [s for s in pool if s not in picks]
+        spent += len(picks)
+    meta["greedy"] = {"fe_runs": spent, "training": [s.name for s in state.train],
+                      "iterations": state.log}
+    return reductor, meta, state
+
+
+def _add(fom, out: Path, state: GreedyState, picks, sols, scores, T: float,
+         jobs: int | None) -> None:
+    """FE runs of the picked candidates (in parallel, under ``out/rom/greedy``), their
+    calibration pairs and their snapshots."""
+    base = Path(out) / "rom" / "greedy"
+    profiles = [get_profile(p, duration=T) for p in picks]
+    jobs = min(len(profiles), jobs or len(os.sched_getaffinity(0)))
+    failures = run_sweep(profiles, fom.cfg, base, jobs=jobs)
+    failed = {f["profile"]["name"] for f in failures}
+    for spec, prof in zip(picks, profiles, strict=True):
+        if prof.name in failed:
+            log.warning(f"greedy: the FE failed on {spec}: left out")
+            continue
+        snap = load_snapshots(base / "fe" / prof.name)
+        sol = sols[spec]
+        true = group_errors(sol.history, snap.history) if sol.all_converged else None
+        if true is not None and sol.estimate is not None and sol.estimate.indicators:
+            state.X.append(vector(sol.estimate.indicators))
+            state.E.append(true)
+            state.names.append(prof.name)
+        state.train.append(snap)
+        entry = {"candidate": spec, "score": float(scores[spec]),
+                 "true": None if true is None else dict(zip(GROUPS, true.tolist(), strict=True))}
+        state.log.append(entry)
+        said = ("(the reduced model did not converge)" if true is None else
+                ", ".join(f"{g} {e:.2%}" for g, e in zip(GROUPS, true, strict=True)))
+        log.info(f"greedy: {spec}: score {scores[spec]:.3g}, true error {said}")

@@ -1,0 +1,140 @@
+"""The Gauss-point cubature: every point at its exact weight is the unreduced projection; the
+point kernel summed over an element is the element; the greedy NNLS; the fitted cubature
+integrates the training forces for any activation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import nnls
+
+from fullfe.element import element_residual_tangent
+from fullfe.element_point import point_residual_tangent
+from fullfe.model import build_model
+from fullfe.profiles import get_profile
+from fullfe.quasistatic import solve_quasistatic
+from rom import operator as opr
+from rom.cubature import all_points, cubature_weights, fit_system, point_forces
+from rom.nnls import greedy_nnls
+from rom.reductor import GalerkinReductor
+from rom.snapshots import fe_snapshots
+
+residual_tangent = jax.jit(opr.residual_tangent)
+
+
+@pytest.fixture(scope="module")
+def stepped(coarse_cfg):
+    """A full-model state after two steps (non-trivial Prony and fibre states)."""
+    fom = build_model(coarse_cfg)
+    states = []
+    sol = solve_quasistatic(fom.problem, fom.times()[:3], get_profile("NL10_A1.0"), fom.options,
+                            callback=lambda k, t, u, s, f, i: states.append(s))
+    return fom, sol, states
+
+
+def _point_states(red, states, group_states):
+    """The assembler's element states (per group) at the reductor's Newton points."""
+    out = []
+    for g, grp in enumerate(red.groups):
+        e, q = np.nonzero(red.weights[grp.elements] > 0)
+        out.append(jax.tree.map(lambda x, e=e, q=q: x[e, q], group_states[g]))
+    return out
+
+
+def test_every_point_at_its_exact_weight_is_the_unreduced_projection(stepped):
+    fom, sol, states = stepped
+    asm = fom.problem.assembler()
+    free = ~fom.problem.constrained()
+    rng = np.random.default_rng(0)
+    basis = rng.standard_normal((free.sum(), 5))  # not orthonormal: any basis must work
+    red = GalerkinReductor(fom, basis)
+    q = np.linalg.lstsq(basis, sol.u[2].ravel()[free], rcond=None)[0]
+    u = red.reconstruct(q).ravel()
+    dt, a = 0.1, 0.5
+    f, K, _ = asm.residual_tangent(u, states[1], dt, a)
+    op = red.reduce(rate_lag=0.0).op  # the assembler's fibre rate
+    pst = _point_states(red, None, states[1])
+    frozen = tuple(opr.freeze(m, s, dt) for m, s in zip(op.materials, pst, strict=True))
+    R, Kr, _, _ = residual_tangent(op, jnp.asarray(q), frozen, a)
+    np.testing.assert_allclose(R, basis.T @ f[free], rtol=1e-10, atol=1e-10 * np.abs(f).max())
+    np.testing.assert_allclose(Kr, basis.T @ (K @ basis), rtol=1e-9)
+    w = red.wdet.copy()
+    w[0] *= 2.0
+    op2 = GalerkinReductor(fom, basis, w).reduce(rate_lag=0.0).op
+    R2 = residual_tangent(op2, jnp.asarray(q), frozen, a)[0]
+    assert np.max(np.abs(R2 - R)) > 1e-6 * np.abs(R).max()  # the weights do enter
+
+
+def test_the_four_points_of_an_element_are_the_element(stepped):
+    fom, sol, states = stepped
+    mat = fom.problem.groups()[0].material  # the muscle
+    asm = fom.problem.assembler()
+    e = 5
+    u_e = asm.element_u(sol.u[2].ravel(), 0)[e]
+    dNdX, wdet = asm.geo[0][0][e], asm.geo[0][1][e]
+    st = jax.tree.map(lambda x: x[e], states[1][0])
+    r, K, _ = element_residual_tangent(mat, u_e, dNdX, wdet, st, 0.1, 0.6)
+    rs, Ks = 0.0, 0.0
+    for k in range(4):
+        fz = mat.freeze(jax.tree.map(lambda x, k=k: x[k], st), 0.1)
+        rk, Kk, _, _ = point_residual_tangent(mat, u_e, dNdX, wdet, jnp.eye(4)[k], wdet[k], fz,
+                                              0.6)
+        rs, Ks = rs + rk, Ks + Kk
+    # the same arithmetic up to its order: round-off, amplified in the volumetric stress by
+    # bulk / c10 ~ 4.5e4 (a structural error would be of order one)
+    np.testing.assert_allclose(rs, r, rtol=1e-9, atol=1e-9 * np.abs(r).max())
+    np.testing.assert_allclose(Ks, K, rtol=1e-9, atol=1e-9 * np.abs(K).max())
+
+
+def _normal(G, b):
+    return G.T @ G, G.T @ b, float(b @ b)
+
+
+def test_greedy_nnls_reaches_its_tolerance_with_few_columns():
+    rng = np.random.default_rng(1)
+    G = np.abs(rng.standard_normal((200, 60)))
+    w_true = np.zeros(60)
+    w_true[[3, 17, 42]] = [1.0, 2.5, 0.7]
+    # from the normal equations, a residual is resolved down to about sqrt(eps) ~ 1e-8
+    w, res = greedy_nnls(*_normal(G, G @ w_true), rtol=1e-6)
+    assert res <= 1e-6 and np.all(w >= 0)
+    assert np.count_nonzero(w) <= 3
+    np.testing.assert_allclose(w, w_true, atol=1e-6)
+
+
+def test_greedy_nnls_at_zero_tolerance_is_the_nnls_optimum():
+    rng = np.random.default_rng(2)
+    G, b = rng.standard_normal((40, 25)), rng.standard_normal(40)
+    w, res = greedy_nnls(*_normal(G, b), rtol=0.0)
+    _, r_ref = nnls(G, b)
+    assert np.all(w >= 0)
+    np.testing.assert_allclose(res * np.linalg.norm(b), r_ref, rtol=1e-6)
+
+
+def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cfg):
+    """Fitted on one history's three blocks, the weights reproduce the exact projection of
+    the internal force at a training displacement for activations the history never had."""
+    fom = build_model(coarse_cfg)
+    snap = fe_snapshots(fom, "NL10_A0.5")
+    rng = np.random.default_rng(3)
+    basis = np.linalg.qr(rng.standard_normal(((~fom.problem.constrained()).sum(), 6)))[0]
+    red = GalerkinReductor(fom, basis)
+    forces = [point_forces(fom, snap, stride=1)]
+    w, info = cubature_weights(red, forces, rtol=1e-4)
+    assert info["residual"] <= 1e-4 and 0 < info["points"] < 4 * fom.mesh.t.shape[1]
+    phi = red.full_basis()
+    from fullfe.assembly import element_dofs
+
+    dofs = element_dofs(fom.mesh)
+    k = 6  # a training state
+    for a in (0.0, 0.37, 1.0):  # f = rest + passive + a active
+        exact, cub = 0.0, 0.0
+        for (_, _, e, q), f in zip(all_points(fom), forces[0], strict=True):
+            fa = f[k, 0] + f[k, 1] + a * f[k, 2]  # (P, 8)
+            proj = np.einsum("pj,pjr->pr", fa, phi[dofs[e]])
+            exact += proj.sum(axis=0)
+            cub += (proj * (w[e, q] / red.wdet[e, q])[:, None]).sum(axis=0)
+        err = np.linalg.norm(cub - exact) / np.linalg.norm(exact)
+        assert err <= 1e-3, (a, err)  # the fit's tolerance is per (state, block): 1e-4
+    gram, rhs, bb = fit_system(fom, phi, forces)
+    assert gram.shape == (4 * fom.mesh.t.shape[1],) * 2 and bb > 0
