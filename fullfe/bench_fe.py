@@ -26,7 +26,7 @@ PARTS = [
     ("element kernels (JAX: material + element)", [("assembly.py", "element_blocks")]),
     ("linear solve (SuperLU)", [("newton.py", "__call__"), ("linsolve.py", "spsolve")]),
     ("state update after convergence", [("assembly.py", "update_states")]),
-    ("output sampling (RoIs, lines, fields)", [("run.py", "__call__")]),
+    ("output sampling (RoIs, lines, fields)", [("run.py", "__call__"), ("run.py", "_outputs")]),
     ("writing files (CSV, NPZ, VTU)", [("run.py", "write_profile")]),
 ]
 
@@ -53,8 +53,13 @@ def _breakdown(profile: str, cfg) -> list[tuple[str, float]]:
         total = time.perf_counter() - t0
     st = pstats.Stats(pr)
     rows, accounted = [], 0.0
+    sampled = _cum(st, ("run.py", "_outputs"))  # the recorder samples when the files are written
     for label, funcs in PARTS:
         t = max(_cum(st, f) for f in funcs)
+        if label.startswith("output sampling"):
+            t = sum(_cum(st, f) for f in funcs)
+        elif label.startswith("writing files"):
+            t -= sampled
         rows.append((label, t))
         accounted += t
     residual_total = _cum(st, ("assembly.py", "residual_tangent"))
@@ -77,8 +82,7 @@ def bench_fe(jobs: int | None = None, profiles: str = "all", steps: int | None =
           f"({cfg['mesh']}), {jobs} process(es), {os.cpu_count()} cores")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        failures = run_sweep([get_profile(n) for n in names], cfg, Path(tmp), jobs=jobs,
-                             log=lambda s: None)
+        failures = run_sweep([get_profile(n) for n in names], cfg, Path(tmp), jobs=jobs)
         sweep = time.perf_counter() - t0
         metas = [read_json(Path(tmp) / "fe" / n / "meta.json") for n in names]
     print(f"\n{'profile':12s} {'wall s':>8s} {'Newton/step':>12s} {'sub-steps':>10s}")

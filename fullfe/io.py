@@ -40,6 +40,25 @@ def write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence]) -> No
             w.writerow([_fmt(v) for v in row])
 
 
+def write_columns(path: Path, header: Sequence[str], columns: Sequence[Sequence]) -> None:
+    """The same file as :func:`write_csv` of the rows ``zip(*columns)``, faster for long
+    tables: each column is formatted in one pass (a float column as an array, a text column
+    as strings that need no CSV quoting)."""
+    cells = []
+    for col in columns:
+        arr = np.asarray(col)
+        if arr.dtype.kind == "f":
+            cells.append([format(v, ".10g") for v in (arr + 0.0).tolist()])  # + 0.0: no "-0"
+        elif all(isinstance(v, str) and not set(v) & set(',"\r\n') for v in col):
+            cells.append(list(col))
+        else:
+            write_csv(path, header, zip(*columns, strict=True))
+            return
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        f.write(",".join(header) + "\r\n")  # the csv module's dialect: CRLF
+        f.writelines(",".join(row) + "\r\n" for row in zip(*cells, strict=True))
+
+
 def _fmt(v):
     if isinstance(v, float | np.floating):
         return f"{float(v) + 0.0:.10g}"  # + 0.0: no "-0"

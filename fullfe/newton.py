@@ -141,14 +141,15 @@ class TangentSolver:
     def __call__(self, K, b: np.ndarray) -> np.ndarray:
         """Solve ``K x = b`` for a square CSR ``K`` (with sorted indices)."""
         try:
-            perm, lu = self._ordering(K)
-            if lu is not None:
-                x = lu.solve(b)
-            else:
-                lu = spla.splu(K[perm][:, perm].tocsc(), permc_spec="NATURAL",
-                               diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-                x = np.empty_like(b)
-                x[perm] = lu.solve(b[perm])
+            self._ordering(K)
+            # every solve, the first of a pattern included, factorises the explicitly permuted
+            # matrix: the first LU (SuperLU's own ordering) rounds differently, and a result
+            # must not depend on which profile a process happened to solve first
+            perm = self._perm
+            lu = spla.splu(K[perm][:, perm].tocsc(), permc_spec="NATURAL",
+                           diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+            x = np.empty_like(b)
+            x[perm] = lu.solve(b[perm])
         except RuntimeError:  # exactly singular pivot
             return spla.spsolve(K, b)
         if self._accurate(K, x, b):

@@ -89,9 +89,10 @@ def _strains(Fb) -> dict[str, np.ndarray]:
 
 
 def element_means(qp: dict[str, np.ndarray], wdet: np.ndarray) -> dict[str, np.ndarray]:
-    """Quadrature-weighted element means of Gauss-point fields (n_elem, q) -> (n_elem,)."""
+    """Quadrature-weighted element means of Gauss-point fields (..., n_elem, q) -> (...,
+    n_elem), ``wdet`` (n_elem, q)."""
     w = wdet / wdet.sum(axis=1, keepdims=True)
-    return {k: np.sum(v * w, axis=1) for k, v in qp.items()}
+    return {k: np.sum(v * w, axis=-1) for k, v in qp.items()}
 
 
 @dataclass
@@ -114,29 +115,31 @@ class Sampler:
         return out
 
     def lines(self, means: dict[str, np.ndarray]) -> dict[str, dict[str, np.ndarray]]:
-        """Values along each line: element means averaged to the belly's nodes, then
-        interpolated bilinearly in (s, u)."""
+        """Values along each line: element means (..., n_belly) averaged to the belly's nodes,
+        then interpolated bilinearly in (s, u): line -> quantity -> (..., n_points)."""
         g = self.geometry
-        out = {}
-        for name, st in self.line_st.items():
-            out[name] = {k: _bilinear(_to_nodes(v.reshape(g.n_along, g.n_fibre)), st)
-                         for k, v in means.items()}
-        return out
+        # nodal averages once per quantity, shared by the lines; leading axes (times) pass through
+        nodal = {k: _to_nodes(v.reshape(*v.shape[:-1], g.n_along, g.n_fibre))
+                 for k, v in means.items()}
+        return {name: {k: _bilinear(v, st) for k, v in nodal.items()}
+                for name, st in self.line_st.items()}
 
 
 def _to_nodes(cells: np.ndarray) -> np.ndarray:
-    """Average of the (up to four) cells around each node of a structured grid."""
-    pad = np.pad(cells, 1, mode="edge")
-    return 0.25 * (pad[:-1, :-1] + pad[1:, :-1] + pad[:-1, 1:] + pad[1:, 1:])
+    """Average of the (up to four) cells around each node of a structured grid (the last two
+    axes; leading axes are kept)."""
+    pad = np.pad(cells, [(0, 0)] * (cells.ndim - 2) + [(1, 1), (1, 1)], mode="edge")
+    return 0.25 * (pad[..., :-1, :-1] + pad[..., 1:, :-1] + pad[..., :-1, 1:] + pad[..., 1:, 1:])
 
 
 def _bilinear(nodal: np.ndarray, st: np.ndarray) -> np.ndarray:
-    ns, nu = nodal.shape[0] - 1, nodal.shape[1] - 1
+    """Bilinear interpolation of nodal values (..., ns + 1, nu + 1) at belly points (n, 2)."""
+    ns, nu = nodal.shape[-2] - 1, nodal.shape[-1] - 1
     x, y = st[:, 0] * ns, st[:, 1] * nu
     i, j = np.clip(np.floor(x).astype(int), 0, ns - 1), np.clip(np.floor(y).astype(int), 0, nu - 1)
     fx, fy = x - i, y - j
-    return ((1 - fx) * (1 - fy) * nodal[i, j] + fx * (1 - fy) * nodal[i + 1, j]
-            + (1 - fx) * fy * nodal[i, j + 1] + fx * fy * nodal[i + 1, j + 1])
+    return ((1 - fx) * (1 - fy) * nodal[..., i, j] + fx * (1 - fy) * nodal[..., i + 1, j]
+            + (1 - fx) * fy * nodal[..., i, j + 1] + fx * fy * nodal[..., i + 1, j + 1])
 
 
 def build_sampler(mesh, geometry: Geometry, belly: np.ndarray, sites: Sites,

@@ -4,6 +4,12 @@ A profile whose folder holds a complete run of the same configuration (hash in i
 ``meta.json``) is skipped. A profile whose solver fails is reported with its time and
 residuals and does not stop the others. ``<out>/fe/summary.csv`` is rebuilt from the
 ``meta.json`` files after every sweep.
+
+The profiles run in this process (``jobs=1``), in a pool of local processes (the default), or
+on a ``dask.distributed`` cluster (``scheduler``: :mod:`fullfe.cluster`); the results are the
+same. Every worker writes its profile's folder under ``out`` itself, so on a cluster ``out``
+must be a folder that the client and every worker see at the same path (a shared
+filesystem); a result the client cannot see is reported as a failure that says so.
 """
 
 from __future__ import annotations
@@ -11,15 +17,16 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import os
-import shutil
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from .config import config_hash
 from .io import read_json, write_csv
 from .profiles import Profile
 from .progress import Progress
+from .staging import remove_stale_staging
 
 log = logging.getLogger(__name__)
 
@@ -40,13 +47,23 @@ def _model(cfg):
     return _MODEL[key]
 
 
-def run_one(cfg: dict, profile: Profile, out: str) -> dict:
+class Task(NamedTuple):
+    """One profile of one configuration, written under ``out`` (``outputs``: the optional
+    files, None: all)."""
+
+    cfg: dict
+    profile: Profile
+    out: str
+    outputs: tuple[str, ...] | None = None
+
+
+def run_one(cfg: dict, profile: Profile, out: str, outputs=None) -> dict:
     """Worker: run one profile and write its folder. Returns its summary, or a failure."""
     from .quasistatic import StepFailure
     from .run import run_profile
 
     try:
-        return run_profile(_model(cfg), profile, out=Path(out))
+        return run_profile(_model(cfg), profile, out=Path(out), outputs=outputs)
     except StepFailure as err:
         return {"profile": {"name": profile.name}, "failed": str(err), "t": err.t,
                 "residuals": err.residuals}
@@ -55,14 +72,16 @@ def run_one(cfg: dict, profile: Profile, out: str) -> dict:
                 "t": float("nan"), "residuals": []}
 
 
-def pending(profiles: list[Profile], cfg: dict, out: Path) -> tuple[list[Profile], list[str]]:
-    """Split into (to run, already complete with this configuration)."""
+def pending(profiles: list[Profile], cfg: dict, out: Path, outputs=None
+            ) -> tuple[list[Profile], list[str]]:
+    """Split into (to run, already complete with this configuration and these outputs)."""
     from .run import is_complete
 
     h = config_hash(cfg)
     todo, done = [], []
     for p in profiles:
-        (done.append(p.name) if is_complete(out / "fe" / p.name, h, p) else todo.append(p))
+        complete = is_complete(Path(out) / "fe" / p.name, h, p, outputs)
+        (done.append(p.name) if complete else todo.append(p))
     return todo, done
 
 
@@ -74,67 +93,81 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
-def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = None
-              ) -> list[dict]:
+def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = None,
+              scheduler: str | None = None, outputs=None) -> list[dict]:
     """Run the profiles not yet complete; returns the failures (empty when all succeeded).
 
+    ``scheduler``: None runs on ``jobs`` local processes; ``'local'`` on a Dask
+    ``LocalCluster`` of ``jobs`` workers; an address (``tcp://host:8786``) on that Dask
+    cluster. ``outputs``: the optional files (:data:`fullfe.run.OPTIONAL_OUTPUTS`; None: all).
     The configuration is checked (the model built once) before any profile starts: a bad
     value is one clear error, not one failure per profile."""
     from .model import build_model
+    from .run import check_outputs
 
     build_model(cfg)
+    outputs = check_outputs(outputs)  # None: all, and a folder with fewer is not complete
     out = Path(out)
-    for stale in (out / "fe").glob(".tmp-*"):  # staging folders of a killed run
-        if stale.is_dir() and not _alive(stale.name.rsplit("-", 1)[-1]):
-            shutil.rmtree(stale, ignore_errors=True)
-    todo, done = pending(profiles, cfg, out)
-    jobs = max(1, min(jobs or default_jobs(), len(todo) or 1))
+    remove_stale_staging(out / "fe")  # this host's staging folders of a killed run
+    todo, done = pending(profiles, cfg, out, outputs)
     if done:
         log.info(f"skipping {len(done)} complete profile(s) with config {config_hash(cfg)}: "
                  f"{', '.join(done)}")
-    log.info(f"running {len(todo)} profile(s) on {jobs} process(es) -> {out / 'fe'}")
     failures = []
-    results = (_serial(todo, cfg, out) if jobs == 1 else _parallel(todo, cfg, out, jobs))
+    tasks = [Task(cfg, p, str(out), outputs) for p in todo]
     with Progress(len(todo), "FE sweep", unit="profile") as bar:
-        for res in results:
-            name = res["profile"]["name"]
-            if "failed" in res:
-                failures.append(res)
-                bar.advance(f"{name}: FAILED at t = {res['t']:.4g} s: {res['failed']}")
-            else:
-                bar.advance(f"{name}: peak force {res['peak_force']:.4g} N, "
-                            f"{res['newton_iterations']} Newton iterations, {res['substeps']} "
-                            f"sub-steps, {res['wall_s']:.1f} s")
+        for _, res in run_tasks(tasks, jobs, scheduler, f"-> {out / 'fe'}"):
+            failures += [res] if "failed" in res else []
+            bar.advance(result_line(res))
     write_summary(out)
     return failures
 
 
-def _alive(pid: str) -> bool:
-    """Whether the process that owns a staging folder (``.tmp-<name>-<pid>``) still runs."""
-    try:
-        os.kill(int(pid), 0)
-    except (ValueError, ProcessLookupError):
-        return False
-    except PermissionError:
-        return True
-    return True
+def result_line(res: dict) -> str:
+    """One line on a finished profile (a summary of :func:`run_one`, or its failure)."""
+    name = res["profile"]["name"]
+    if "failed" in res:
+        return f"{name}: FAILED at t = {res['t']:.4g} s: {res['failed']}"
+    return (f"{name}: peak force {res['peak_force']:.4g} N, {res['newton_iterations']} Newton "
+            f"iterations, {res['substeps']} sub-steps, {res['wall_s']:.1f} s")
 
 
-def _serial(todo, cfg, out):
-    for p in todo:
-        yield run_one(cfg, p, str(out))
+def run_tasks(tasks: list[Task], jobs: int | None = None, scheduler: str | None = None,
+              where: str = "") -> Iterator[tuple[Task, dict]]:
+    """Run ``tasks``; yield ``(task, result)`` as each finishes (a failure is a result:
+    ``{"profile": {"name": ...}, "failed": ..., "t": ...}``). ``jobs`` and ``scheduler`` as in
+    :func:`run_sweep`; for a Dask cluster each result is checked to be visible here."""
+    if scheduler:
+        from .cluster import dask_results
+
+        yield from dask_results(tasks, scheduler, jobs or default_jobs(), where)
+        return
+    jobs = max(1, min(jobs or default_jobs(), len(tasks) or 1))
+    log.info(f"running {len(tasks)} profile(s) on {jobs} process(es) {where}".rstrip())
+    yield from (_serial(tasks) if jobs == 1 else _parallel(tasks, jobs))
 
 
-def _parallel(todo, cfg, out, jobs):
+def _serial(tasks):
+    for task in tasks:
+        yield task, run_one(*task)
+
+
+def _parallel(tasks, jobs):
     # spawn, not fork: JAX runs threads that a fork would copy in an undefined state
     with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, cfg, p, str(out)): p for p in todo}
+        futures = {pool.submit(run_one, *task): task for task in tasks}
         for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except Exception as err:  # noqa: BLE001 - e.g. a worker killed (BrokenProcessPool)
-                yield {"profile": {"name": futures[fut].name}, "t": float("nan"),
-                       "failed": f"{type(err).__name__}: {err}", "residuals": []}
+            yield futures[fut], task_result(fut, futures[fut])
+
+
+def task_result(fut, task: Task) -> dict:
+    """The result of a finished future; an exception (a worker killed: BrokenProcessPool,
+    Dask's KilledWorker) becomes the task's failure."""
+    try:
+        return fut.result()
+    except Exception as err:  # noqa: BLE001 - reported, and the other profiles go on
+        return {"profile": {"name": task.profile.name}, "t": float("nan"),
+                "failed": f"{type(err).__name__}: {err}", "residuals": []}
 
 
 def write_summary(out: Path) -> Path:
