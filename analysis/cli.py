@@ -37,7 +37,7 @@ def _bench(args) -> int:
         from rom.bench import bench_rom
 
         bench_rom(build_model(_config(args)), Path(args.out), batch=args.batch,
-                  batch_sizes=(None,) + ((args.vmap,) if args.vmap else ()))
+                  validate=args.validate)
         return 0
     raise SystemExit(f"unknown benchmark '{args.what}'")
 
@@ -50,10 +50,41 @@ def _fe(args) -> int:
 
     cfg = _config(args)
     profiles = parse_profiles(args.profiles, duration=float(cfg["time"]["duration"]))
-    failures = run_sweep(profiles, cfg, Path(args.out), jobs=args.jobs)
+    failures = run_sweep(profiles, cfg, Path(args.out), jobs=args.jobs, scheduler=args.scheduler,
+                         outputs=_outputs(args.outputs))
     if failures:
         print(f"pennate fe: {len(failures)} profile(s) failed: "
               f"{', '.join(f['profile']['name'] for f in failures)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _outputs(text: str | None):
+    """``--outputs``: None (all), ``none`` or a comma-separated list."""
+    if text is None or text == "all":
+        return None
+    return () if text == "none" else tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def _study(args) -> int:
+    from .report_study import summary_lines
+    from .study import run_study
+
+    study = run_study(args.out, _config(args), vary=args.vary, design_spec=args.design,
+                      jobs=args.jobs, scheduler=args.scheduler, profiles=args.profiles,
+                      outputs=_outputs(args.outputs), seed=args.seed,
+                      figure=not args.no_figures)
+    from fullfe.io import read_csv
+
+    from .figures_study import verdict_table
+
+    table = verdict_table(*read_csv(study.files[0]))
+    print(f"study: {len(study.variants)} variant(s) in {study.wall_s:.0f} s; "
+          f"{', '.join(str(f) for f in study.files)}")
+    print("\n".join(summary_lines(table)))
+    if study.failures:
+        print(f"pennate study: {len(study.failures)} profile run(s) failed: " + ", ".join(
+            f"{f['profile']['name']} [{f['variant']}]" for f in study.failures), file=sys.stderr)
         return 1
     return 0
 
@@ -114,9 +145,20 @@ def _query(args) -> int:
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate rom train --from "
                          f"{args.out}` first, or pass --rom FILE")
     res = query(build_model(_config(args)), spec, rom_file, Path(args.out), plot=args.plot,
-                verify=args.verify)
+                verify=args.verify, fallback=not args.no_fallback)
     print("\n".join(res.lines()))
-    return 0
+    return 0 if res.trusted else 1
+
+
+def _explore(args) -> int:
+    try:
+        from .explore import explore
+    except ModuleNotFoundError as err:
+        if err.name not in ("dash", "plotly", "flask", "werkzeug"):
+            raise
+        raise ValueError(f"pennate explore needs Dash ({err.name} is not installed): "
+                         f"pip install -e '.[explore]'") from None
+    return explore(args.rom, port=args.port)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,8 +176,11 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", default="out", help="output folder (default: out)")
     f.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
     f.add_argument("--jobs", type=int, default=None,
-                   help="processes (default: the CPUs this process may use)")
+                   help="processes (default: the CPUs this process may use); with "
+                        "--scheduler local, the workers")
+    _cluster_options(f, "all")
     f.set_defaults(func=_fe)
+    _study_parser(sub)
     r = sub.add_parser("reproduce", help="the main job: FE sweep, correlations, figures, report")
     r.add_argument("--out", default="out", help="output folder (default: out)")
     r.add_argument("--config", default=None, help="a TOML file overriding the default model")
@@ -154,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=_report)
     rom = sub.add_parser("rom", help="the reduced-order model")
     rsub = rom.add_subparsers(dest="rom_command", metavar="ROM_COMMAND", required=True)
-    tr = rsub.add_parser("train", help="POD + ECSW from the FE results under --from")
+    tr = rsub.add_parser("train", help="POD + empirical cubature from the FE results under --from")
     tr.add_argument("--from", dest="from_", default="out", help="FE output folder (default: out)")
     tr.add_argument("--train", default=None,
                     help="training profiles (default: the config's [rom] training, six)")
@@ -173,7 +218,15 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--config", default=None, help="the configuration the ROM was trained on")
     q.add_argument("--plot", action="store_true", help="also write a PNG")
     q.add_argument("--verify", action="store_true", help="also run the FE and print the errors")
+    q.add_argument("--no-fallback", action="store_true",
+                   help="return an untrusted reduced answer (marked, exit status 1) instead of "
+                        "running the FE for it")
     q.set_defaults(func=_query)
+    ex = sub.add_parser("explore", help="a what-if explorer of the reduced model in the browser")
+    ex.add_argument("--rom", default="out/rom/rom.npz",
+                    help="reduced model file or output folder (default: out/rom/rom.npz)")
+    ex.add_argument("--port", type=int, default=8050, help="port on 127.0.0.1 (default: 8050)")
+    ex.set_defaults(func=_explore)
     b = sub.add_parser("bench", help="benchmarks (print tables of measured times)")
     b.add_argument("what", choices=["engine", "fe", "rom"],
                    help="engine: assembly, solve and Newton timings on ~2,000 elements; "
@@ -181,8 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "model under --out against the FE")
     b.add_argument("--out", default="out", help="rom: the output folder with OUT/rom/rom.npz")
     b.add_argument("--batch", type=int, default=1000, help="rom: random profiles in the batch")
-    b.add_argument("--vmap", type=int, default=None,
-                   help="rom: also time the batch vmapped in chunks of this size (slow on CPU)")
+    b.add_argument("--validate", action="store_true",
+                   help="rom: also measure the trust on the validation set (40 FE runs)")
     b.add_argument("--config", default=None, help="rom: the configuration of the ROM")
     b.add_argument("--elements", type=int, default=2000, help="approximate number of elements")
     b.add_argument("--repeats", type=int, default=20, help="timing repeats")
@@ -192,6 +245,42 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=None, help="fe: time steps (default: config)")
     b.set_defaults(func=_bench)
     return p
+
+
+def _cluster_options(p: argparse.ArgumentParser, outputs: str) -> None:
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask cluster: its scheduler's address (tcp://host:8786), or "
+                        "'local' for a LocalCluster on loopback (default: local processes; "
+                        "needs pennate[dask]; on a cluster --out must be shared by all hosts)")
+    p.add_argument("--outputs", default=outputs,
+                   help="optional files per profile: all | none | any of lines,snapshots,vtu "
+                        f"(timeseries.csv and meta.json always; default: {outputs})")
+
+
+def _study_parser(sub) -> None:
+    st = sub.add_parser("study", help="robustness studies (how the findings depend on the "
+                                      "model's [choice]s)")
+    ssub = st.add_subparsers(dest="study_command", metavar="STUDY_COMMAND", required=True)
+    c = ssub.add_parser("choices", help="run the fifteen profiles for variants of [choice]s "
+                                        "and score the five claims -> OUT/study/")
+    c.add_argument("--vary", action="append", default=None, metavar="KEY=V1,V2,...",
+                   help="a configuration key and its values (repeatable), e.g. "
+                        "geometry.fibre_length=2.5,3.5 or fibre.sigma_max=25,35; for lhs a "
+                        "range LOW,HIGH (default: the geometry [choice]s and fibre.sigma_max)")
+    c.add_argument("--design", default="oat",
+                   help="oat (one at a time around the defaults) or lhs:N (a Latin hypercube "
+                        "of N variants over the ranges); default: oat")
+    c.add_argument("--seed", type=int, default=0, help="lhs: the seed of the design")
+    c.add_argument("--out", default="out", help="output folder (default: out): OUT/study/")
+    c.add_argument("--config", default=None, help="a TOML file: the base configuration")
+    c.add_argument("--profiles", default="all", help="profiles (default: all fifteen)")
+    c.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
+    c.add_argument("--jobs", type=int, default=None,
+                   help="processes, or LocalCluster workers (default: the CPUs this process "
+                        "may use)")
+    c.add_argument("--no-figures", action="store_true", help="skip the figure")
+    _cluster_options(c, "lines")
+    c.set_defaults(func=_study)
 
 
 def setup_logging() -> None:

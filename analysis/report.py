@@ -3,7 +3,8 @@
 
 It opens with a one-screen summary (the findings and their verdicts, the headline figure, the
 reduced model's accuracy and speed); then 1. the runs; 2. the paper's findings tested; 3.
-correlations and figures; 4. the reduced model against the FE (when a ROM exists); and an
+correlations and figures; 4. the reduced model against the FE (when a ROM exists); 5. the
+robustness study of the [choice]s (when ``pennate study choices`` wrote ``OUT/study/``); and an
 appendix with every parameter ([choice]s flagged, read from the shipped TOML's comments, so
 the report cannot drift from the configuration). The HTML is rendered by markdown-it-py.
 """
@@ -78,16 +79,17 @@ def _cell(text: str) -> str:
 
 
 def _rom_model_rows(rep: RomReport) -> list[str]:
-    """Training set, held-out profiles, modes, sampled elements, ECSW, singular values."""
+    """Training set, held-out profiles, modes, cubature points, residual, singular values."""
     m = rep.meta
     train = list(m.get("training_profiles", []))
     held = [r.profile for r in rep.errors
             if r.set == "rom" and r.quantity == "force" and r.held_out]
     modes = m.get("n_modes", m.get("modes", "—"))
-    sampled = m.get("n_sampled", "—")
+    sampled = m.get("n_points", "—")
     if isinstance(sampled, int) and rep.n_elements:
-        sampled = f"{sampled} of {rep.n_elements} ({sampled / rep.n_elements:.0%})"
-    residual = m.get("ecsw_residual")
+        sampled = (f"{sampled} of {4 * rep.n_elements} ({sampled / (4 * rep.n_elements):.0%}), "
+                   f"in {m.get('cubature_elements', '—')} elements")
+    residual = m.get("cubature_residual")
     sv = [float(v) for v in m.get("singular_values", [])]
     decay = "—" if not sv or sv[0] <= 0 else f"σ_1 = {sv[0]:.3g}; σ_k/σ_1 for k = " + ", ".join(
         f"{k}: {sv[k - 1] / sv[0]:.1e}" for k in SINGULAR_AT[1:] if k <= len(sv))
@@ -97,10 +99,10 @@ def _rom_model_rows(rep: RomReport) -> list[str]:
     env = m.get("envelope") or {}
     rows = [("training profiles", f"{', '.join(train) or '—'} ({len(train)})"),
             ("held-out profiles", ", ".join(held) or "none"),
-            ("POD modes", modes), ("sampled elements (ECSW, positive weight)", sampled),
-            ("ECSW training residual", "—" if residual is None else
+            ("POD modes", modes), ("Gauss points of the empirical cubature", sampled),
+            ("cubature training residual", "—" if residual is None else
              f"{residual:.2e} (tolerance "
-             f"{_number((m.get('settings') or {}).get('ecsw_rtol'), '.0e')})"),
+             f"{_number((m.get('settings') or {}).get('cubature_rtol'), '.0e')})"),
             ("singular-value decay", decay),
             ("configuration", f"{hash_} ({same})" if hash_ != "—" else "—"),
             ("training envelope", ", ".join(f"{k} ≤ {v:.3g}" for k, v in env.items()) or "—")]
@@ -219,8 +221,10 @@ def rom_section(rep: RomReport) -> list[str]:
            *_profile_error_rows(rep.errors, "rom", True),
            "### 4.3 Cross-validation (leave one out)", ""]
     if rep.cv_run:
-        md += ["Each profile predicted by a reduced model trained on the other profiles "
-               "(same modes and ECSW tolerance).", "", *_quantity_rows(rep.errors, "cv"),
+        md += ["Each profile predicted by a reduced model not trained on it: the default "
+               "model for a profile outside its training set, the model refitted on the "
+               "training set without it for one inside (same settings and greedy histories; "
+               "the error model is not refitted).", "", *_quantity_rows(rep.errors, "cv"),
                "Per profile:", "", *_profile_error_rows(rep.errors, "cv", False)]
     else:
         md += ["Cross-validation was not run in this output folder (no `rom/cv/`).", ""]
@@ -229,7 +233,7 @@ def rom_section(rep: RomReport) -> list[str]:
            "### 4.6 Where the reduced model is worst, and why", "", *_worst_paragraphs(rep)]
     for f in rep.figures:
         md += [f"![{f.stem}]({f.name})", ""]
-    return md
+    return [*md, *rep.trust]
 
 
 def _summary_rows(claims: list[dict], rom: RomReport | None, figures: list[Path]) -> list[str]:
@@ -290,10 +294,11 @@ def _parameter_appendix(cfg: dict) -> list[str]:
 
 def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
                    corr: list[CorrelationRow], figures: list[Path],
-                   rom: RomReport | None = None) -> str:
+                   rom: RomReport | None = None, study: list[str] | None = None) -> str:
     """The report's Markdown: a one-screen summary, then the runs, the findings, the
-    correlations, the reduced model (``rom``: None when none was trained) and, in an
-    appendix, every parameter."""
+    correlations, the reduced model (``rom``: None when none was trained), the robustness
+    study (``study``: its lines, :func:`analysis.report_study.study_section`; None when there
+    is none) and, in an appendix, every parameter."""
     md = [f"# pennate report (version {__version__}, configuration {config_hash(cfg)})", "",
           *_summary_rows(claims, rom, figures), "## 1. The runs", "", *_runs_rows(summary),
           "## 2. The paper's findings, tested on these results", ""]
@@ -312,6 +317,8 @@ def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
     else:
         md += ["No reduced model in this output folder (no `rom/`): run `pennate reproduce` "
                "(or `pennate rom train`) to add the comparison.", ""]
+    if study is not None:
+        md += ["## 5. Robustness of the findings to the [choice]s", "", *study]
     return "\n".join([*md, *_parameter_appendix(cfg)])
 
 

@@ -39,7 +39,7 @@ def _rom_meta(path: Path) -> tuple[dict, int | None]:
     try:
         meta = read_meta(path)
         with np.load(path) as f:
-            n = int(f["weights"].size) if "weights" in f else meta.get("n_elements")
+            n = int(f["weights"].shape[0]) if "weights" in f else meta.get("n_elements")
     except (OSError, ValueError, KeyError) as err:
         log.warning(f"  warning: cannot read the reduced model '{path}': {err}")
         return {}, None
@@ -67,7 +67,9 @@ def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
 
         paths = rom_figures(fe, rom, cv or None, rep.errors, dest)
         rep = replace(rep, figures=[p for p in paths if p.suffix == ".png"])
-    return rep
+    from .trust_report import trust_section
+
+    return replace(rep, trust=trust_section(out, dest, figures))
 
 
 def report(out: Path, cfg: dict, figures: bool = True) -> Path:
@@ -92,8 +94,10 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
         paths = [p for p in all_figures(results, build_model(cfg), dest) if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     rom = rom_report(out, results, fe_hash, dest, figures=figures)
+    from .report_study import study_section  # OUT/study/claims.csv, when a study ran here
+
     md = build_markdown(cfg, metas, json.loads((dest / "claims.json").read_text()), corr,
-                        paths, rom)
+                        paths, rom, study_section(out, dest))
     return write_report(dest, md)[1]
 
 
@@ -132,7 +136,7 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
     elif rom:
         from rom.evaluate import rom_stage  # imported only when the reduced model is wanted
 
-        summary = rom_stage(out, cfg, cv=cv)
+        summary = rom_stage(out, cfg, cv=cv, jobs=jobs)
     html = report(out, cfg, figures=figures)
     claims = json.loads((out / "report" / "claims.json").read_text())
     print(f"done in {time.perf_counter() - t0:.0f} s. Report: {html}")
