@@ -10,6 +10,15 @@ from .helpers import coarse_config
 enable_compilation_cache()
 
 
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``--dist loadgroup``, pyproject's addopts) a test file runs on one
+    worker, so that its module fixtures (a trained model) are built once; and every test
+    that needs the ``e2e`` pipeline run joins one group, so that it runs once."""
+    for item in items:
+        group = "e2e" if "e2e" in item.fixturenames else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture(scope="session")
 def coarse_cfg():
     """A coarse muscle model: 32 belly elements, 10 steps (fast)."""

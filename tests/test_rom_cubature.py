@@ -2,6 +2,7 @@
 point kernel summed over an element is the element; the greedy NNLS; the fitted cubature
 integrates the training forces for any activation."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -73,12 +74,12 @@ def test_the_four_points_of_an_element_are_the_element(stepped):
     u_e = asm.element_u(sol.u[2].ravel(), 0)[e]
     dNdX, wdet = asm.geo[0][0][e], asm.geo[0][1][e]
     st = jax.tree.map(lambda x: x[e], states[1][0])
-    r, K, _ = element_residual_tangent(mat, u_e, dNdX, wdet, st, 0.1, 0.6)
+    r, K, _ = eqx.filter_jit(element_residual_tangent)(mat, u_e, dNdX, wdet, st, 0.1, 0.6)
     rs, Ks = 0.0, 0.0
+    point = eqx.filter_jit(point_residual_tangent)  # one compilation for the four points
     for k in range(4):
         fz = mat.freeze(jax.tree.map(lambda x, k=k: x[k], st), 0.1)
-        rk, Kk, _, _ = point_residual_tangent(mat, u_e, dNdX, wdet, jnp.eye(4)[k], wdet[k], fz,
-                                              0.6)
+        rk, Kk, _, _ = point(mat, u_e, dNdX, wdet, jnp.eye(4)[k], wdet[k], fz, 0.6)
         rs, Ks = rs + rk, Ks + Kk
     # the same arithmetic up to its order: round-off, amplified in the volumetric stress by
     # bulk / c10 ~ 4.5e4 (a structural error would be of order one)

@@ -44,6 +44,7 @@ def test_lag_error_is_first_order_in_eps(full_rank):
     assert 8 < errs[0] / errs[1] < 12.5, errs  # order 0.9 to 1.1 (measured ratio 9.4)
 
 
+@pytest.mark.slow  # 40-60 s from a cold compilation cache (CI's 8-minute budget)
 def test_a_step_integrates_the_continuous_prony_form(full_rank):
     r"""Over a short step the change of :math:`z = H - \tilde S` is the trapezoidal mean of
     the vector field :func:`rom.dynamics.rates` at both ends (the exponential integrator is
@@ -114,6 +115,7 @@ def test_batched_solve_in_vmap_chunks_equals_single_solves(full_rank):
                                    atol=1e-8)
 
 
+@pytest.mark.slow  # 40-60 s from a cold compilation cache (CI's 8-minute budget)
 def test_time_step_convergence_is_first_order():
     """README item 11 in the suite: with every mode and element, the reduced model's force
     converges at first order in the step (as the FE's backward-difference fibre rate), and at
