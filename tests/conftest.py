@@ -10,13 +10,22 @@ from .helpers import coarse_config
 enable_compilation_cache()
 
 
+HEAVY = ("e2e", "tests.test_rom_cli", "tests.test_rom_dynamics", "tests.test_rom_accuracy",
+         "tests.test_rom_galerkin", "tests.test_dask", "tests.test_rom_cubature")
+"""The groups that take longest (measured from a cold compilation cache), longest first."""
+
+
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``--dist loadgroup``, pyproject's addopts) a test file runs on one
     worker, so that its module fixtures (a trained model) are built once; and every test
-    that needs the ``e2e`` pipeline run joins one group, so that it runs once."""
+    that needs the ``e2e`` pipeline run joins one group, so that it runs once. The longest
+    groups go first, so that the two workers finish together."""
+    groups = {}
     for item in items:
-        group = "e2e" if "e2e" in item.fixturenames else item.module.__name__
-        item.add_marker(pytest.mark.xdist_group(group))
+        groups[item] = "e2e" if "e2e" in item.fixturenames else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(groups[item]))
+    rank = {g: i for i, g in enumerate(HEAVY)}
+    items.sort(key=lambda it: rank.get(groups[it], len(HEAVY)))  # stable within a group
 
 
 @pytest.fixture(scope="session")
