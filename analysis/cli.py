@@ -89,6 +89,26 @@ def _study(args) -> int:
     return 0
 
 
+def _study_infer(args) -> int:
+    from pathlib import Path
+
+    from fullfe.sweep import default_jobs
+    from rom.train import rom_path
+
+    from .infer_study import run_infer_study
+    from .report_infer import summary_lines
+
+    rom_file = Path(args.rom) if args.rom else rom_path(args.out)
+    if not rom_file.is_file():
+        raise ValueError(f"no reduced model at '{rom_file}': run `pennate reproduce --out "
+                         f"{args.out}` first, or pass --rom FILE")
+    profiles = [p.strip() for p in args.profiles.split(",")] if args.profiles else None
+    folder = run_infer_study(Path(args.out), rom_file, args.jobs or default_jobs(), profiles)
+    print("\n".join(summary_lines(folder)))
+    print(f"wrote {folder}/cases.csv, summary.csv, infer_study.png")
+    return 0
+
+
 def _config(args):
     from fullfe.config import load_config
 
@@ -148,6 +168,49 @@ def _query(args) -> int:
                 verify=args.verify, fallback=not args.no_fallback)
     print("\n".join(res.lines()))
     return 0 if res.trusted else 1
+
+
+def _infer(args) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from rom.infer import InferSettings
+    from rom.infer_files import run_infer
+    from rom.io import load_rom
+    from rom.measurements import parse_noise
+    from rom.train import rom_path
+
+    rom_file = Path(args.rom) if args.rom else rom_path(args.out)
+    noise = parse_noise(args.noise)  # bad input fails here, before the model loads
+    columns = tuple(c.strip() for c in args.columns.split(",")) if args.columns else None
+    given = {"coefficients": args.coefficients, "smoothing": args.smoothing}
+    settings = InferSettings(**{k: v for k, v in given.items() if v is not None})
+    if args.baseline < 0:
+        raise ValueError(f"--baseline must be >= 0 training runs, got {args.baseline}")
+    res, folder, base = run_infer(load_rom(rom_file), Path(args.data), Path(args.out), noise,
+                                  columns, settings, args.baseline)
+    peak = int(np.argmax(res.force))
+    print(f"{res.data.name}: peak force {res.force[peak]:.4g} N (95 % band "
+          f"{res.force_lo[peak]:.4g} to {res.force_hi[peak]:.4g}) at t = {res.times[peak]:g} s; "
+          f"noise {res.sigma_source}: " + ", ".join(
+              f"{c} {s:.3g}" for c, s in zip(res.data.columns, res.sigma, strict=True)))
+    if base is not None:
+        print(f"  ridge baseline: peak force {np.max(base):.4g} N")
+    est = res.solution.estimate
+    if est is not None and est.upper:
+        print("  reduced model's estimated error at the fitted history (upper bound): "
+              + ", ".join(f"{g} {est.estimated[g]:.2%} ({est.upper[g]:.2%})" for g in est.upper))
+    if res.consistent is False:
+        print(f"  MISFIT: the residuals are {np.sqrt(res.chi2_per_dof):.2g} times the given noise: "
+              f"the activation's {res.theta.size + 1} coefficients (or the model) do not "
+              f"represent these data, and the band is too narrow; try more --coefficients")
+    if not res.trusted:
+        why = "; ".join(est.reasons) if est is not None and est.reasons else "no error estimate"
+        print(f"  UNTRUSTED: the reduced model's answer at the fitted history is not trusted "
+              f"({why})")
+    print(f"wrote {folder}/estimate.csv, residuals.csv, fit.png, meta.json")
+    return 0 if res.trusted and res.consistent is not False else 1
 
 
 def _explore(args) -> int:
@@ -222,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="return an untrusted reduced answer (marked, exit status 1) instead of "
                         "running the FE for it")
     q.set_defaults(func=_query)
+    _infer_parser(sub)
     ex = sub.add_parser("explore", help="a what-if explorer of the reduced model in the browser")
     ex.add_argument("--rom", default="out/rom/rom.npz",
                     help="reduced model file or output folder (default: out/rom/rom.npz)")
@@ -245,6 +309,29 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=None, help="fe: time steps (default: config)")
     b.set_defaults(func=_bench)
     return p
+
+
+def _infer_parser(sub) -> None:
+    i = sub.add_parser("infer", help="the force history from measured RoI strains or pressure "
+                                     "(through the reduced model) -> OUT/infer/<name>/")
+    i.add_argument("--data", required=True,
+                   help="CSV: a column t (s) and measured <RoI>_<q> columns, e.g. D_e1,E_e1 "
+                        "or A_p, on any time grid inside [0, T]")
+    i.add_argument("--columns", default=None,
+                   help="use only these columns of the data file (comma-separated)")
+    i.add_argument("--noise", default=None, metavar="SPEC",
+                   help="measurement noise SDs: strain=0.002,p=0.1 (N/cm²) or per column "
+                        "D_e1=0.003; default auto: estimated from the residuals")
+    i.add_argument("--rom", default=None, help="reduced model file (default: OUT/rom/rom.npz)")
+    i.add_argument("--out", default="out", help="output folder (default: out)")
+    i.add_argument("--coefficients", type=int, default=None,
+                   help="B-spline coefficients of the activation, 4-40 (default: 12)")
+    i.add_argument("--smoothing", type=float, default=None,
+                   help="weight of the second-difference penalty (default: 1)")
+    i.add_argument("--baseline", type=int, default=0, metavar="N",
+                   help="also the ridge baseline, trained on N reduced-model runs of the "
+                        "random family (e.g. 200; default: none)")
+    i.set_defaults(func=_infer)
 
 
 def _cluster_options(p: argparse.ArgumentParser, outputs: str) -> None:
@@ -281,6 +368,18 @@ def _study_parser(sub) -> None:
     c.add_argument("--no-figures", action="store_true", help="skip the figure")
     _cluster_options(c, "lines")
     c.set_defaults(func=_study)
+    i = ssub.add_parser("infer", help="force inference from FE-generated measurements with "
+                                      "noise: each sensor set against the ridge baseline -> "
+                                      "OUT/infer_study/")
+    i.add_argument("--out", default="out",
+                   help="output folder with the FE results (OUT/fe, OUT/rom/validation/fe) and "
+                        "the reduced model (default: out)")
+    i.add_argument("--rom", default=None, help="reduced model file (default: OUT/rom/rom.npz)")
+    i.add_argument("--profiles", default=None,
+                   help="only these profiles (comma-separated folder names; default: all)")
+    i.add_argument("--jobs", type=int, default=None,
+                   help="processes (default: the CPUs this process may use)")
+    i.set_defaults(func=_study_infer)
 
 
 def setup_logging() -> None:

@@ -4,7 +4,9 @@
 It opens with a one-screen summary (the findings and their verdicts, the headline figure, the
 reduced model's accuracy and speed); then 1. the runs; 2. the paper's findings tested; 3.
 correlations and figures; 4. the reduced model against the FE (when a ROM exists); 5. the
-robustness study of the [choice]s (when ``pennate study choices`` wrote ``OUT/study/``); and an
+robustness study of the [choice]s (when ``pennate study choices`` wrote ``OUT/study/``); 6.
+force inference from measurements (when ``pennate study infer`` wrote ``OUT/infer_study/``);
+and an
 appendix with every parameter ([choice]s flagged, read from the shipped TOML's comments, so
 the report cannot drift from the configuration). The HTML is rendered by markdown-it-py.
 """
@@ -294,11 +296,13 @@ def _parameter_appendix(cfg: dict) -> list[str]:
 
 def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
                    corr: list[CorrelationRow], figures: list[Path],
-                   rom: RomReport | None = None, study: list[str] | None = None) -> str:
+                   rom: RomReport | None = None, study: list[str] | None = None,
+                   infer: list[str] | None = None) -> str:
     """The report's Markdown: a one-screen summary, then the runs, the findings, the
     correlations, the reduced model (``rom``: None when none was trained), the robustness
     study (``study``: its lines, :func:`analysis.report_study.study_section`; None when there
-    is none) and, in an appendix, every parameter."""
+    is none), the force-inference study (``infer``: :func:`analysis.report_infer.infer_section`;
+    None when there is none) and, in an appendix, every parameter."""
     md = [f"# pennate report (version {__version__}, configuration {config_hash(cfg)})", "",
           *_summary_rows(claims, rom, figures), "## 1. The runs", "", *_runs_rows(summary),
           "## 2. The paper's findings, tested on these results", ""]
@@ -319,6 +323,8 @@ def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
                "(or `pennate rom train`) to add the comparison.", ""]
     if study is not None:
         md += ["## 5. Robustness of the findings to the [choice]s", "", *study]
+    if infer is not None:
+        md += ["## 6. Force from what can be measured", "", *infer]
     return "\n".join([*md, *_parameter_appendix(cfg)])
 
 

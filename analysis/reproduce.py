@@ -94,10 +94,13 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
         paths = [p for p in all_figures(results, build_model(cfg), dest) if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     rom = rom_report(out, results, fe_hash, dest, figures=figures)
+    from .report_infer import infer_section  # OUT/infer_study/, when that study ran here
     from .report_study import study_section  # OUT/study/claims.csv, when a study ran here
 
+    inferred = out / "infer_study"
+    infer = infer_section(inferred, dest) if (inferred / "summary.csv").is_file() else None
     md = build_markdown(cfg, metas, json.loads((dest / "claims.json").read_text()), corr,
-                        paths, rom, study_section(out, dest))
+                        paths, rom, study_section(out, dest), infer)
     return write_report(dest, md)[1]
 
 

@@ -57,34 +57,45 @@ def sites_from_config(cfg: dict[str, Any]) -> Sites:
     return Sites(centres, float(radius), ends)
 
 
-def point_quantities(Fb, S, S_vol, N) -> dict[str, np.ndarray]:
+def point_quantities(Fb, S, S_vol, N, xp=np) -> dict[str, np.ndarray]:
     r"""Outputs at Gauss points from in-plane :math:`\bar F` (..., 2, 2), Voigt PK2 ``S`` and
     ``S_vol`` (..., 6) and the in-plane fibre direction ``N`` (2,).
 
     :math:`p = -\mathrm{tr}\,\sigma_{vol}/3`, :math:`p_{hyd} = -\mathrm{tr}\,\sigma/3` (3-D,
     :math:`\sigma_{33} = S_{33}/J` included), nominal strains (Eqs. 19-20) and fibre stretch.
+    ``xp``: the array namespace (``jax.numpy`` for the reduced model's differentiable outputs,
+    :mod:`rom.differentiable`).
     """
-    Fb, S, S_vol = np.asarray(Fb), np.asarray(S), np.asarray(S_vol)
+    Fb, S, S_vol = xp.asarray(Fb), xp.asarray(S), xp.asarray(S_vol)
     J = Fb[..., 0, 0] * Fb[..., 1, 1] - Fb[..., 0, 1] * Fb[..., 1, 0]
-    out = {"p": -_trace_cauchy(Fb, S_vol, J) / 3.0, "p_hyd": -_trace_cauchy(Fb, S, J) / 3.0}
-    out.update(_strains(Fb))
-    out["stretch"] = np.linalg.norm(Fb @ np.asarray(N)[:2], axis=-1)
+    out = {"p": -_trace_cauchy(Fb, S_vol, J, xp) / 3.0,
+           "p_hyd": -_trace_cauchy(Fb, S, J, xp) / 3.0}
+    out.update(_strains(Fb, xp))
+    out["stretch"] = xp.linalg.norm(Fb @ xp.asarray(N)[:2], axis=-1)
     return out
 
 
-def _trace_cauchy(Fb, S, J):
-    S2 = np.stack([np.stack([S[..., 0], S[..., 3]], -1), np.stack([S[..., 3], S[..., 1]], -1)], -2)
-    sig = Fb @ S2 @ np.swapaxes(Fb, -1, -2)
+def _trace_cauchy(Fb, S, J, xp=np):
+    S2 = xp.stack([xp.stack([S[..., 0], S[..., 3]], -1), xp.stack([S[..., 3], S[..., 1]], -1)],
+                  -2)
+    sig = Fb @ S2 @ xp.swapaxes(Fb, -1, -2)
     return (sig[..., 0, 0] + sig[..., 1, 1] + S[..., 2]) / J
 
 
-def _strains(Fb) -> dict[str, np.ndarray]:
+ROOT_FLOOR = 1e-30
+"""Added under the square root of the principal-stretch split when differentiating (``xp`` not
+numpy): at an isotropic state (the rest state) the root's derivative is otherwise infinite
+times zero. It moves a strain by at most 1e-15."""
+
+
+def _strains(Fb, xp=np) -> dict[str, np.ndarray]:
     """Nominal strains of plane-strain F (out-of-plane stretch 1), closed form."""
-    b = Fb @ np.swapaxes(Fb, -1, -2)
+    b = Fb @ xp.swapaxes(Fb, -1, -2)
     mean = 0.5 * (b[..., 0, 0] + b[..., 1, 1])
-    rad = np.sqrt(0.25 * (b[..., 0, 0] - b[..., 1, 1]) ** 2 + b[..., 0, 1] ** 2)
-    hi, lo = np.sqrt(mean + rad) - 1.0, np.sqrt(np.maximum(mean - rad, 0.0)) - 1.0
-    e1, e3 = np.maximum(hi, 0.0), np.minimum(lo, 0.0)
+    floor = 0.0 if xp is np else ROOT_FLOOR
+    rad = xp.sqrt(0.25 * (b[..., 0, 0] - b[..., 1, 1]) ** 2 + b[..., 0, 1] ** 2 + floor)
+    hi, lo = xp.sqrt(mean + rad) - 1.0, xp.sqrt(xp.maximum(mean - rad, 0.0)) - 1.0
+    e1, e3 = xp.maximum(hi, 0.0), xp.minimum(lo, 0.0)
     return {"e1": e1, "e3": e3, "gmax": 0.5 * (e1 - e3), "evol": hi + lo}
 
 

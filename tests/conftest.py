@@ -5,7 +5,7 @@ import pytest
 
 from fullfe import enable_compilation_cache
 
-from .helpers import coarse_config
+from .helpers import TRAINED_CALIBRATION, TRAINED_PROFILES, TRAINED_ROM, coarse_config
 
 enable_compilation_cache()
 
@@ -18,11 +18,14 @@ HEAVY = ("e2e", "tests.test_rom_cli", "tests.test_rom_dynamics", "tests.test_rom
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``--dist loadgroup``, pyproject's addopts) a test file runs on one
     worker, so that its module fixtures (a trained model) are built once; and every test
-    that needs the ``e2e`` pipeline run joins one group, so that it runs once. The longest
+    that needs the ``e2e`` pipeline run joins one group, so that it runs once, and so does
+    every test of the ``trained`` reduced model. The longest
     groups go first, so that the two workers finish together."""
     groups = {}
     for item in items:
-        groups[item] = "e2e" if "e2e" in item.fixturenames else item.module.__name__
+        groups[item] = ("e2e" if "e2e" in item.fixturenames else
+                        "tests.test_rom_cli" if "trained" in item.fixturenames else
+                        item.module.__name__)
         item.add_marker(pytest.mark.xdist_group(groups[item]))
     rank = {g: i for i, g in enumerate(HEAVY)}
     items.sort(key=lambda it: rank.get(groups[it], len(HEAVY)))  # stable within a group
@@ -53,3 +56,22 @@ def e2e(tmp_path_factory):
         status = reproduce(out, cfg, profiles=E2E_PROFILES, jobs=1)
     assert status == 0
     return out, stdout.getvalue()
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory):
+    """A reduced model trained by `pennate rom train` (greedy, calibrated error model) on the
+    coarse model, and the FE of its held-out calibration profiles: ``(fom, out folder)``
+    (helpers.TRAINED_*)."""
+    from fullfe.model import build_model
+    from fullfe.profiles import get_profile
+    from fullfe.sweep import run_sweep
+    from rom.train import train
+
+    out = tmp_path_factory.mktemp("romcli")
+    cfg = coarse_config(steps=10, rom=TRAINED_ROM)
+    fom = build_model(cfg)
+    profiles = [get_profile(p) for p in TRAINED_PROFILES + TRAINED_CALIBRATION]
+    assert run_sweep(profiles, cfg, out, jobs=2) == []
+    train(fom, out)
+    return fom, out

@@ -17,6 +17,15 @@ def coarse_config(steps: int = 10, **overrides):
     return load_config(mesh=COARSE_MESH, time={"steps": steps}, **overrides)
 
 
+TRAINED_PROFILES = ("L_A0.1", "L_A0.5", "NL10_A0.1", "NL10_A0.5")
+TRAINED_CALIBRATION = ("L_A0.3", "L_A1.0", "NL5_A0.3", "NL5_A0.7", "NL10_A0.3", "NL10_A0.7")
+TRAINED_ROM = {"modes": 12, "indicator_modes": 4, "greedy_budget": 2, "greedy_candidates": 4,
+               "training": list(TRAINED_PROFILES)}
+"""The ``trained`` fixture's model (conftest): the FE of the training and the calibration
+profiles (held out of the training: the inference tests' measurements) on a coarse model of
+10 steps, and a reduced model of 12 modes with a greedy of 2 FE runs."""
+
+
 def history_of(t, activation, force, roi_fn) -> History:
     """A History whose column ``<RoI>_<q>`` is ``roi_fn(roi, q)`` (an array over ``t``)."""
     roi = {c: np.asarray(roi_fn(*c.split("_", 1)), dtype=float) * np.ones_like(t)

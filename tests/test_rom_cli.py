@@ -10,28 +10,14 @@ import pytest
 from fullfe.history import COLUMNS
 from fullfe.model import build_model
 from fullfe.profiles import get_profile
-from fullfe.sweep import run_sweep
 from rom.io import load_rom, read_meta
 from rom.query import envelope_warnings, query
 from rom.settings import RomSettings
 from rom.train import rom_path, train
 
+from .helpers import TRAINED_PROFILES as TRAIN
+from .helpers import TRAINED_ROM as ROM
 from .helpers import coarse_config
-
-TRAIN = ("L_A0.1", "L_A0.5", "NL10_A0.1", "NL10_A0.5")
-CALIBRATION = ("L_A0.3", "L_A1.0", "NL5_A0.3", "NL5_A0.7", "NL10_A0.3", "NL10_A0.7")
-ROM = {"modes": 12, "indicator_modes": 4, "greedy_budget": 2, "greedy_candidates": 4,
-       "training": list(TRAIN)}
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    out = tmp_path_factory.mktemp("romcli")
-    cfg = coarse_config(steps=10, rom=ROM)
-    fom = build_model(cfg)
-    assert run_sweep([get_profile(p) for p in TRAIN + CALIBRATION], cfg, out, jobs=2) == []
-    train(fom, out)
-    return fom, out
 
 
 def test_train_writes_provenance_and_calibration(trained):
