@@ -69,7 +69,8 @@ def _truth(trained, name=HELD_OUT) -> History:
 
 def test_the_implicit_derivative_matches_finite_differences(trained):
     """The Jacobian through the reduced solve (forward mode, implicit at each converged
-    Newton step) against central differences of the robust solve, converged tightly."""
+    Newton step) against central differences of the robust solve, converged tightly (at the
+    default 1e-8 the solve's tolerance shows in the pressure's differences: 2e-3)."""
     from rom.infer import ForceInference
 
     inf = ForceInference(_model(trained, xtol=1e-12))
@@ -159,6 +160,7 @@ def test_pennate_infer_writes_the_estimate_and_its_records(trained, tmp_path):
     assert not (tmp_path / "infer").exists()
 
 
+@pytest.mark.slow
 def test_the_study_scores_both_methods_and_writes_its_section(trained, tmp_path):
     """`pennate study infer` on one held-out profile of the coarse model: every sensor set and
     noise level scored for both methods, both parts' files, the report's section; a second
