@@ -223,10 +223,10 @@ def rom_section(rep: RomReport) -> list[str]:
            *_profile_error_rows(rep.errors, "rom", True),
            "### 4.3 Cross-validation (leave one out)", ""]
     if rep.cv_run:
-        md += ["Each profile predicted by a reduced model not trained on it: the default "
-               "model for a profile outside its training set, the model refitted on the "
-               "training set without it for one inside (same settings and greedy histories; "
-               "the error model is not refitted).", "", *_quantity_rows(rep.errors, "cv"),
+        md += ["Each profile predicted by a reduced model not trained on it: fitted on all "
+               "the other profiles and the greedy's what-if histories, with the default "
+               "settings (the error model is not refitted).", "",
+               *_quantity_rows(rep.errors, "cv"),
                "Per profile:", "", *_profile_error_rows(rep.errors, "cv", False)]
     else:
         md += ["Cross-validation was not run in this output folder (no `rom/cv/`).", ""]

@@ -38,7 +38,14 @@ def _cum(stats: pstats.Stats, where: tuple[str, str]) -> float:
                if name == func and file.endswith(suffix))
 
 
-def _breakdown(profile: str, cfg) -> list[tuple[str, float]]:
+def _calls(stats: pstats.Stats, where: tuple[str, str]) -> int:
+    """How many times the function ``name`` in a file ending with ``suffix`` was called."""
+    suffix, func = where
+    return sum(nc for (file, _, name), (_, nc, _, _, _) in stats.stats.items()
+               if name == func and file.endswith(suffix))
+
+
+def _breakdown(profile: str, cfg) -> tuple[list[tuple[str, float]], dict]:
     from .model import build_model
     from .run import run_profile
 
@@ -68,7 +75,10 @@ def _breakdown(profile: str, cfg) -> list[tuple[str, float]]:
     accounted += rows[1][1]
     rows.append(("other (Newton loop, predictor, Python)", max(total - accounted, 0.0)))
     rows.append(("total", total))
-    return rows
+    calls = {"residual + tangent evaluations": _calls(st, ("assembly.py", "element_blocks")),
+             "residual-only evaluations": _calls(st, ("assembly.py", "residual")),
+             "linear solves": _calls(st, ("newton.py", "__call__"))}
+    return rows, calls
 
 
 def bench_fe(jobs: int | None = None, profiles: str = "all", steps: int | None = None) -> int:
@@ -99,6 +109,8 @@ def bench_fe(jobs: int | None = None, profiles: str = "all", steps: int | None =
     if failures:
         print(f"FAILED: {[f['profile']['name'] for f in failures]}")
     print(f"\nwhere the time goes, one profile ({names[-1]}) in this process, after compilation:")
-    for label, t in _breakdown(names[-1], cfg):
+    rows, calls = _breakdown(names[-1], cfg)
+    for label, t in rows:
         print(f"  {label:46s} {t:7.2f} s")
+    print("  " + ", ".join(f"{label}: {n}" for label, n in calls.items()))
     return 1 if failures else 0

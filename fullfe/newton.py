@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .assembly import InvertedElementError
@@ -49,7 +50,8 @@ class NewtonResult:
 
 
 def newton(evaluate, u0: np.ndarray, u1: np.ndarray, free: np.ndarray, f_ext: np.ndarray,
-           opts: NewtonOptions, solve=None, residual=None) -> NewtonResult:
+           opts: NewtonOptions, solve=None, residual=None,
+           quadratic: float | None = None) -> NewtonResult:
     """Solve ``f_int(u) = f_ext`` on the free dofs, with the constrained dofs moving from their
     values in ``u0`` (the last converged state) to those in ``u1``.
 
@@ -59,7 +61,9 @@ def newton(evaluate, u0: np.ndarray, u1: np.ndarray, free: np.ndarray, f_ext: np
     Returns a :class:`NewtonResult` (``converged=False`` with a reason rather than raising).
     ``solve(K, b)`` is the linear solver, :func:`solve_tangent` by default. With
     ``residual(u) -> f_int`` (no tangent), an iterate that quadratic convergence predicts to
-    be the last is first checked with the residual alone, saving its tangent.
+    be the last is first checked with the residual alone, saving its tangent. ``quadratic``,
+    the constant :math:`r_1/r_0^2` of a similar solve (the last time step), makes that
+    prediction for the first correction too, where this solve has one residual only.
     """
     solve = solve or solve_tangent
     u = u0.copy()
@@ -95,7 +99,7 @@ def newton(evaluate, u0: np.ndarray, u1: np.ndarray, free: np.ndarray, f_ext: np
         du = solve(K, -r)
         if not np.all(np.isfinite(du)):
             return NewtonResult(u, it, hist, False, "singular tangent")
-        if residual is not None and _likely_last(hist, opts.atol + opts.rtol * scale):
+        if residual is not None and _likely_last(hist, opts.atol + opts.rtol * scale, quadratic):
             done = _check_only(residual, u, du, free, f_ext, opts)
             if done is not None:
                 return NewtonResult(done[0], it + 1, hist + [done[2]], f_int=done[1])
@@ -126,17 +130,22 @@ class TangentSolver:
         self._indptr = self._indices = self._perm = None
 
     def _ordering(self, K):
-        """Symmetric permutation (cached for the pattern of ``K``) and its first LU, if new."""
+        """The symmetric permutation, cached for the pattern of ``K``, with the map of ``K``'s
+        entries into the permuted CSC matrix (``K.data[_take]``)."""
         same = (self._perm is not None and K.shape == (self._indptr.size - 1,) * 2
                 and np.array_equal(K.indptr, self._indptr)
                 and np.array_equal(K.indices, self._indices))
         if same:
-            return self._perm, None
+            return
         lu = spla.splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options=dict(SymmetricMode=True))
         self._indptr, self._indices = K.indptr.copy(), K.indices.copy()
         self._perm = np.argsort(lu.perm_c)
-        return None, lu
+        where = sp.csr_matrix((np.arange(1, K.nnz + 1, dtype=float), K.indices, K.indptr),
+                              shape=K.shape)
+        P = where[self._perm][:, self._perm].tocsc()
+        self._take = P.data.astype(np.int64) - 1
+        self._csc = (P.indices, P.indptr)
 
     def __call__(self, K, b: np.ndarray) -> np.ndarray:
         """Solve ``K x = b`` for a square CSR ``K`` (with sorted indices)."""
@@ -145,11 +154,11 @@ class TangentSolver:
             # every solve, the first of a pattern included, factorises the explicitly permuted
             # matrix: the first LU (SuperLU's own ordering) rounds differently, and a result
             # must not depend on which profile a process happened to solve first
-            perm = self._perm
-            lu = spla.splu(K[perm][:, perm].tocsc(), permc_spec="NATURAL",
-                           diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+            Kp = sp.csc_matrix((K.data[self._take], *self._csc), shape=K.shape)
+            lu = spla.splu(Kp, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
             x = np.empty_like(b)
-            x[perm] = lu.solve(b[perm])
+            x[self._perm] = lu.solve(b[self._perm])
         except RuntimeError:  # exactly singular pivot
             return spla.spsolve(K, b)
         if self._accurate(K, x, b):
@@ -170,9 +179,12 @@ solve_tangent = TangentSolver()
 """The default linear solver of :func:`newton`: ``solve_tangent(K, b) -> x``."""
 
 
-def _likely_last(hist: list[float], tol: float) -> bool:
-    """Quadratic convergence, r_{k+1} ~ r_k^3 / r_{k-1}^2, predicts the next residual < tol/10."""
-    return len(hist) >= 2 and hist[-2] > 0 and hist[-1] ** 3 / hist[-2] ** 2 < 0.1 * tol
+def _likely_last(hist: list[float], tol: float, quadratic: float | None = None) -> bool:
+    """Quadratic convergence, r_{k+1} ~ C r_k^2 with C = r_k / r_{k-1}^2 (or, at the first
+    correction, the ``quadratic`` C of a similar solve), predicts the next residual < tol/10."""
+    if len(hist) == 1:
+        return quadratic is not None and quadratic * hist[0] ** 2 < tol
+    return hist[-2] > 0 and hist[-1] ** 3 / hist[-2] ** 2 < 0.1 * tol
 
 
 def _check_only(residual, u, du, free, f_ext, opts):

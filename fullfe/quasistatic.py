@@ -55,6 +55,19 @@ def _same(dt: float, last: float) -> bool:
     return abs(dt - last) <= 1e-9 * dt
 
 
+def extrapolation_rate(rates: list[np.ndarray]) -> np.ndarray:
+    r"""The mean rate over the next step of the polynomial through the last states, from the
+    velocities ``rates`` (oldest first) of up to three steps of one length: with backward
+    differences of :math:`v_n`, :math:`u_{n+1} - u_n = \Delta t\,(v_n + \nabla v_n
+    + \nabla^2 v_n)`, i.e. :math:`v_n`, :math:`2v_n - v_{n-1}` and :math:`3v_n - 3v_{n-1}
+    + v_{n-2}` for one, two and three rates (first, second and third order)."""
+    if len(rates) >= 3:
+        return 3.0 * rates[-1] - 3.0 * rates[-2] + rates[-3]
+    if len(rates) == 2:
+        return 2.0 * rates[-1] - rates[-2]
+    return rates[-1]
+
+
 def _check_times(times) -> np.ndarray:
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or times.size < 1 or not np.all(np.isfinite(times)):
@@ -77,8 +90,11 @@ class QuasiStatic:
         self.asm = problem.assembler()
         self.free = ~problem.constrained()
         self.velocity = np.zeros(self.asm.ndof)  # of the free dofs at the last step, for the guess
-        self.guess_rate = self.velocity  # extrapolation rate: second order on uniform steps
+        self.rates: list[np.ndarray] = []  # the last (up to 3) velocities, steps of one length
+        self.act_rates: list[float] = []  # the activation's rates over the same steps
+        self.last_a = 0.0  # the activation at the last converged state
         self.last_dt = 0.0
+        self.quadratic: float | None = None  # Newton's r1 / r0^2 in the last solve
 
     def _a(self, t: float) -> float:
         a = float(self.activation(t))
@@ -95,6 +111,7 @@ class QuasiStatic:
         (long-term) one of the history-free state, with its consistent tangent.
         """
         u = np.zeros(self.asm.ndof)
+        self.last_a = self._a(t0)
         res = self._solve(u, self.asm.init_states(u), SLOW, t0)
         if not res.converged:
             raise StepFailure(t0, 0, 0.0, res.residuals, res.reason)
@@ -102,18 +119,38 @@ class QuasiStatic:
 
     def _solve(self, u, states, dt, t, extrapolate=False):
         """Newton for the state at ``t``, from ``u`` (the state at ``t - dt``) or, with
-        ``extrapolate``, from ``u`` extrapolated from the last steps: ``u + dt (2 v_n -
-        v_{n-1})`` (second order) after two steps of this length, else ``u + dt v_n``."""
+        ``extrapolate``, from ``u`` extrapolated from the last steps of this length by the
+        polynomial through them (:func:`extrapolation_rate`; :meth:`_guess_rate` picks its
+        order). The quadratic-convergence constant of the last solve lets Newton check a first
+        correction predicted to converge with the residual alone
+        (:func:`fullfe.newton.newton`'s ``quadratic``)."""
         a = self._a(t)
         evaluate = lambda v: self.asm.residual_tangent(v, states, dt, a)  # noqa: E731
         residual = None  # a residual-only path, where the assembler has one
         if hasattr(self.asm, "residual"):
             residual = lambda v: self.asm.residual(v, states, dt, a)  # noqa: E731
         u1 = self.problem.prescribed(t, u)
-        rate = self.guess_rate if _same(dt, self.last_dt) else self.velocity
-        u0 = u + rate * dt if extrapolate else u
-        return newton(evaluate, u0, u1, self.free, self.problem.external_force(t), self.opts,
-                      residual=residual)
+        u0 = u + self._guess_rate(t, dt) * dt if extrapolate else u
+        res = newton(evaluate, u0, u1, self.free, self.problem.external_force(t), self.opts,
+                     residual=residual, quadratic=self.quadratic if extrapolate else None)
+        if len(res.residuals) >= 2 and res.residuals[0] > 0:
+            self.quadratic = res.residuals[1] / res.residuals[0] ** 2
+        return res
+
+    def _guess_rate(self, t: float, dt: float) -> np.ndarray:
+        """The extrapolation rate towards ``t``: of the orders the last steps of length ``dt``
+        allow (up to three), the one whose extrapolation of the *activation* over these steps
+        predicts ``a(t)`` best, the higher on a tie. The state follows the activation: on a
+        smooth history that is the third order (the guess off by O(dt^4)); at an edge of a
+        pulse or a step, where a high order overshoots, a lower one."""
+        if not (self.rates and _same(dt, self.last_dt)):
+            return self.velocity
+        target = self._a(t) - self.last_a
+        errors = [abs(target - dt * extrapolation_rate(self.act_rates[-k:]))
+                  for k in range(1, len(self.rates) + 1)]
+        best = min(errors)
+        k = max(k for k, e in enumerate(errors, start=1) if e <= best * (1 + 1e-9) + 1e-15)
+        return extrapolation_rate(self.rates[-k:])
 
     def step(self, u, states, t0: float, t1: float, k: int):
         """Advance from ``t0`` to ``t1`` with cut-back.
@@ -135,10 +172,13 @@ class QuasiStatic:
                     raise StepFailure(t + dt, k, dt, res.residuals, res.reason)
                 dt *= 0.5
                 continue
-            states, fields = self.asm.update_states(res.u, states, dt, self._a(t + dt))
+            a1 = self._a(t + dt)
+            states, fields = self.asm.update_states(res.u, states, dt, a1)
             v = np.where(self.free, (res.u - u) / dt, 0.0)
-            self.guess_rate = 2.0 * v - self.velocity if _same(dt, self.last_dt) else v
-            self.velocity, self.last_dt = v, dt
+            keep = _same(dt, self.last_dt)
+            self.rates = (self.rates[-2:] if keep else []) + [v]
+            self.act_rates = (self.act_rates[-2:] if keep else []) + [(a1 - self._a(t)) / dt]
+            self.velocity, self.last_dt, self.last_a = v, dt, a1
             u, t, f = res.u, t + dt, res.f_int
             info.substeps += 1
             info.residuals = res.residuals

@@ -8,7 +8,7 @@ Under ``OUT/rom``:
 - ``<profile>/timeseries.csv`` (the FE's columns and grid) and ``meta.json``: its prediction of
   each profile with FE results, ``held_out`` when the profile is not in the training set;
 - ``cv/<profile>/``: leave-one-out cross-validation, each profile predicted by a reduced model
-  not trained on it (the default model, or the model refitted without it);
+  fitted on all the other profiles and the greedy's what-if histories;
 - ``speed.json``: the FE and the reduced model on the same profile, timed in the same run.
 """
 
@@ -196,28 +196,24 @@ def _speed(out: Path, fom, model, names, rid: str, first: float | None) -> dict:
 def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str]
                     ) -> dict:
     """Leave-one-out over the Table-4 profiles with FE results: each predicted by a reduced
-    model that was not trained on it. A profile outside the (greedy) training set is the
-    default model's held-out prediction; one inside it is predicted by the model refitted on
-    the training set without it (same settings; the calibration is not refitted)."""
+    model fitted, with the default settings, on all the other profiles and on the greedy's
+    what-if histories (those of the training set that are not Table-4 profiles); the error
+    model is not refitted. The folds share the training point forces (computed once per
+    history), one compilation (bucket padding), and skip the indicator's cubature: a fold is
+    scored on its prediction alone."""
     names = list(snaps)
     greedy_dir = out / "rom" / "greedy" / "fe"
-    pool = {n: snaps[n] if n in snaps else load_snapshots(greedy_dir / n) for n in training}
-    errors = {}
+    what_if = [n for n in training if n not in snaps]
+    pool = {**snaps, **{n: load_snapshots(greedy_dir / n) for n in what_if}}
+    errors, cache = {}, {}
     with Progress(len(names), "cross-validation") as bar:
         for name in names:
             folder = out / "rom" / "cv" / name
-            if name not in training:  # the default model's prediction is a held-out one
-                src = out / "rom" / name
-                write_prediction(folder, History.from_csv(src / "timeseries.csv"), {
-                    "profile": {"name": name}, "held_out": True, "training": training,
-                    "note": "the default model (not trained on this profile)"})
-                errors[name] = _errors(folder, snaps[name])
-                bar.advance(f"{name} (not trained on): force error {errors[name]['force']:.2%}")
-                continue
-            rest = [n for n in training if n != name]
+            rest = [n for n in names if n != name] + what_if
             key = settings_key(fom, settings, rest)
             if not _up_to_date(folder, "settings_key", key):
-                reductor, meta = fit(fom, [pool[n] for n in rest], settings, quiet=True)
+                reductor, meta = fit(fom, [pool[n] for n in rest], settings, quiet=True,
+                                     cache=cache, indicator=False)
                 sol = _solve(reductor.reduce(bucket=BUCKET), name)  # folds share a compile
                 write_prediction(folder, sol.history, {
                     "profile": {"name": name}, "held_out": True, "training": rest,

@@ -33,9 +33,11 @@ def rom_path(out: Path) -> Path:
 
 
 def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: bool = False,
-        cache: dict | None = None):
+        cache: dict | None = None, indicator: bool = True):
     """POD of the snapshots ``snaps`` and the empirical cubature: ``(reductor, meta)``.
-    ``cache``: the training point forces of histories already seen (by name), reused."""
+    ``cache``: the training point forces of histories already seen (by name), reused.
+    ``indicator=False`` leaves out the error indicator's second cubature (a model that is
+    only scored, as a cross-validation fold)."""
     say = (lambda *_: None) if quiet else log.info
     free = ~fom.problem.constrained()
     extra = settings.indicator_modes
@@ -55,8 +57,8 @@ def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: 
     say(f"empirical cubature: {info['points']} of {weights.size} Gauss points "
         f"({info['elements']} elements), training residual {info['residual']:.2e} "
         f"({time.perf_counter() - t0:.0f} s)")
-    indicator = None
-    if extra_modes.shape[1]:  # the indicator's second, independent cubature (rom.indicator)
+    want_indicator, indicator = indicator, None
+    if want_indicator and extra_modes.shape[1]:  # the indicator's own cubature (rom.indicator)
         w2, info2 = cubature_weights(GalerkinReductor(fom, both), forces,
                                      settings.cubature_rtol, exclude=weights > 0)
         indicator = (extra_modes, w2)

@@ -220,3 +220,71 @@ def test_start_is_an_equilibrium_of_its_states(mats):
           f"{np.linalg.norm(f[fixed]):.4g} N")
     assert r <= 1e-8 * np.linalg.norm(f)
     assert mismatch < 1e-8
+
+
+# ----------------------------------------------------------------- the predictor
+
+
+def test_extrapolation_is_exact_for_polynomials_of_its_order():
+    """Third order after three equal steps: u_{n+1} of a cubic is exact; second order after
+    two (a quadratic), first after one (a line); a cubic is not exact at second order."""
+    from fullfe.quasistatic import extrapolation_rate
+
+    dt, t = 0.1, np.arange(5) * 0.1
+    for order, u in ((1, lambda t: 2 - 3 * t), (2, lambda t: 1 + t - 4 * t**2),
+                     (3, lambda t: 1 + t - 4 * t**2 + 7 * t**3)):
+        v = [np.array([(u(t[k + 1]) - u(t[k])) / dt]) for k in range(3 - order, 3)]
+        assert len(v) == order
+        guess = u(t[3]) + dt * extrapolation_rate(v)[0]
+        assert guess == pytest.approx(u(t[4]), abs=1e-12)
+    cubic = lambda t: 7 * t**3  # noqa: E731
+    v2 = [np.array([(cubic(t[k + 1]) - cubic(t[k])) / dt]) for k in (1, 2)]
+    assert abs(cubic(t[3]) + dt * extrapolation_rate(v2)[0] - cubic(t[4])) > 1e-3
+
+
+def test_guess_order_follows_the_activation(mats):
+    """A smooth activation gets the third-order guess; at the edge of a ramp that stops (a
+    kink), the order whose activation extrapolation is exact: the first."""
+    prob = Problem(block(2), {"all": mats["muscle"]}, supports=[Support("left")])
+    dt = 0.1
+    for act, expect in ((lambda t: t**2, 3), (lambda t: min(t, 0.3) ** 2, 1)):
+        qs = QuasiStatic(prob, act)
+        qs.rates = [np.full(qs.asm.ndof, x) for x in (1.0, 2.0, 4.0)]
+        qs.act_rates = [(act(k * dt) - act((k - 1) * dt)) / dt for k in (1, 2, 3)]
+        qs.last_a, qs.last_dt = act(0.3), dt
+        rate = qs._guess_rate(0.4, dt)[0]
+        assert rate == {1: 4.0, 2: 6.0, 3: 7.0}[expect]
+
+
+def test_carried_quadratic_constant_saves_a_tangent(mats):
+    """With the r1/r0^2 of a similar solve, a first correction predicted to converge is
+    checked with the residual alone: one tangent fewer, the same converged state."""
+    prob = Problem(block(), {"all": mats["muscle"]},
+                   supports=[Support("left"), Support("right", value=lambda t, X: (0.02 * t, 0.0))])
+    asm = prob.assembler()
+    free = ~prob.constrained()
+    states = asm.init_states(np.zeros(asm.ndof))
+    ref = solve_quasistatic(prob, [0.0, 1.0])
+    guess = ref.u[-1].ravel() * (1 + 1e-5)  # a good predictor: close to the solution
+    counts = {"T": 0, "r": 0}
+
+    def evaluate(v):
+        counts["T"] += 1
+        return asm.residual_tangent(v, states, 1.0, 0.0)
+
+    def residual(v):
+        counts["r"] += 1
+        return asm.residual(v, states, 1.0, 0.0)
+
+    f_ext = prob.external_force(1.0)
+    runs = []
+    for q in (None, "carried"):
+        counts.update(T=0, r=0)
+        if q == "carried":  # the constant of the first solve, as the stepper carries it
+            q = runs[0][1].residuals[1] / runs[0][1].residuals[0] ** 2
+        res = newton(evaluate, guess, guess, free, f_ext, NewtonOptions(), residual=residual,
+                     quadratic=q)
+        assert res.converged
+        runs.append((dict(counts), res))
+    assert runs[0][0] == {"T": 2, "r": 0} and runs[1][0] == {"T": 1, "r": 1}
+    np.testing.assert_array_equal(runs[0][1].u, runs[1][1].u)

@@ -49,6 +49,10 @@ def test_reduced_model_outputs(out):
         meta = json.loads((rom / name / "meta.json").read_text())
         assert meta["held_out"] == (name == "NL10_A0.5")
         assert (rom / "cv" / name / "timeseries.csv").is_file()
+        # leave one out: each profile predicted by a model fitted on all the others
+        fold = json.loads((rom / "cv" / name / "meta.json").read_text())
+        assert fold["held_out"] and name not in fold["training"]
+        assert set(fold["training"]) >= {"L_A0.5", "NL10_A0.5", "NL10_A0.1"} - {name}
     speed = json.loads((rom / "speed.json").read_text())
     assert speed["fe_s"] > 0 and speed["rom_s"] > 0
     with open(out / "report" / "rom_errors.csv") as f:
