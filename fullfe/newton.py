@@ -180,8 +180,10 @@ solve_tangent = TangentSolver()
 
 
 def _likely_last(hist: list[float], tol: float, quadratic: float | None = None) -> bool:
-    """Quadratic convergence, r_{k+1} ~ C r_k^2 with C = r_k / r_{k-1}^2 (or, at the first
-    correction, the ``quadratic`` C of a similar solve), predicts the next residual < tol/10."""
+    """Quadratic convergence, r_{k+1} ~ C r_k^2 with C = r_k / r_{k-1}^2, predicts the next
+    residual < tol/10; at the first correction, with the ``quadratic`` C of a similar solve,
+    < tol (on NL10_A1.0 the looser test saved 51 of 239 tangents for 52 more residuals, each
+    less than half a tangent's cost)."""
     if len(hist) == 1:
         return quadratic is not None and quadratic * hist[0] ** 2 < tol
     return hist[-2] > 0 and hist[-1] ** 3 / hist[-2] ** 2 < 0.1 * tol
