@@ -177,7 +177,7 @@ class QuasiStatic:
             v = np.where(self.free, (res.u - u) / dt, 0.0)
             keep = _same(dt, self.last_dt)
             self.rates = (self.rates[-2:] if keep else []) + [v]
-            self.act_rates = (self.act_rates[-2:] if keep else []) + [(a1 - self._a(t)) / dt]
+            self.act_rates = (self.act_rates[-2:] if keep else []) + [(a1 - self.last_a) / dt]
             self.velocity, self.last_dt, self.last_a = v, dt, a1
             u, t, f = res.u, t + dt, res.f_int
             info.substeps += 1
