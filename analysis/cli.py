@@ -170,6 +170,32 @@ def _query(args) -> int:
     return 0 if res.trusted else 1
 
 
+def _query_resident(args) -> int | None:
+    """``pennate query`` answered by a resident process (``pennate serve``) when one serves
+    its model; ``None`` when none does (or ``--local``). Imports nothing heavy."""
+    if args.local:
+        return None
+    from .resident import query_via_resident
+
+    answer = query_via_resident(args)
+    if answer is None:
+        return None
+    for line in answer["stderr"]:
+        print(line, file=sys.stderr)
+    print(f"(answered by `pennate serve`, process {answer['pid']})", file=sys.stderr)
+    print("\n".join(answer["stdout"]))
+    return int(answer["status"])
+
+
+def _serve(args) -> int:
+    from pathlib import Path
+
+    from .resident import rom_file_of, serve
+
+    return serve(rom_file_of(args), None if args.config is None else Path(args.config),
+                 idle=args.idle)
+
+
 def _infer(args) -> int:
     from pathlib import Path
 
@@ -284,7 +310,17 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-fallback", action="store_true",
                    help="return an untrusted reduced answer (marked, exit status 1) instead of "
                         "running the FE for it")
-    q.set_defaults(func=_query)
+    q.add_argument("--local", action="store_true",
+                   help="answer in this process even when `pennate serve` serves the model")
+    q.set_defaults(func=_query, resident=_query_resident)
+    sv = sub.add_parser("serve", help="keep a reduced model loaded and answer `pennate query` "
+                                      "for it (a resident process: a query in milliseconds)")
+    sv.add_argument("--rom", default=None, help="reduced model file (default: OUT/rom/rom.npz)")
+    sv.add_argument("--out", default="out", help="output folder of the model (default: out)")
+    sv.add_argument("--config", default=None, help="the configuration the ROM was trained on")
+    sv.add_argument("--idle", type=float, default=0.0,
+                    help="stop after this many seconds without a query (default 0: never)")
+    sv.set_defaults(func=_serve)
     _infer_parser(sub)
     ex = sub.add_parser("explore", help="a what-if explorer of the reduced model in the browser")
     ex.add_argument("--rom", default="out/rom/rom.npz",
@@ -399,6 +435,15 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    resident = getattr(args, "resident", None)  # a resident process may answer: no JAX here
+    if resident is not None:
+        try:
+            status = resident(args)
+        except ValueError as err:
+            print(f"pennate: error: {err}", file=sys.stderr)
+            return 2
+        if status is not None:
+            return status
     setup_logging()
     from fullfe import enable_compilation_cache
 

@@ -126,4 +126,38 @@ def _processes(path: Path, out: Path, fe_s: float, table: Table) -> dict:
     subprocess.run(cmd, capture_output=True)  # exit status 1 if untrusted: still timed
     cli_s = time.perf_counter() - t0
     table.row("warm `pennate query` (a new process)", cli_s, fe_s / cli_s, f"<= {fe_s / 2:.1f} s")
-    return {"first_call_s": first_s, "cli_s": cli_s}
+    served_s = _served_query(cmd)
+    table.row("`pennate query`, a new process, `pennate serve` resident", served_s,
+              fe_s / served_s, f"<= {min(3.0, fe_s / 2):.1f} s")
+    return {"first_call_s": first_s, "cli_s": cli_s, "served_s": served_s}
+
+
+def _served_query(cmd: list[str]) -> float:
+    """The wall time of the query ``cmd`` (a new process) answered by a resident process
+    (``pennate serve``, started here on a private socket folder and stopped after)."""
+    import os
+    import signal
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as run:
+        env = {**os.environ, "XDG_RUNTIME_DIR": run}
+        i = cmd.index("query")
+        serve = cmd[:i] + ["serve", "--out", cmd[cmd.index("--out") + 1], "--idle", "600"]
+        server = subprocess.Popen(serve, env=env, stderr=subprocess.PIPE, text=True)
+        try:
+            for line in server.stderr:  # its log: ready when it says where it serves
+                if line.startswith("serving"):
+                    log.info(line.rstrip())
+                    break
+            else:
+                raise RuntimeError(f"`pennate serve` stopped (status {server.wait()})")
+            subprocess.run(cmd, env=env, capture_output=True)  # the first query: not timed
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+        finally:
+            server.send_signal(signal.SIGTERM)
+            server.communicate(timeout=60)
+    if "answered by `pennate serve`" not in done.stderr or done.returncode not in (0, 1):
+        raise RuntimeError(f"the served query failed: {done.stderr}")
+    return wall

@@ -65,6 +65,7 @@ class ReducedModel:
         self.op, self.times, self.sampler = op, np.asarray(times, dtype=float), sampler
         self.roi_points = tuple(np.asarray(x) for x in roi_points)  # (belly element, point)
         self.N, self.control, self.reductor = np.asarray(N), control, reductor
+        self._exported = False  # the exported solve, loaded on first use (solve_exported)
 
     @property
     def n_modes(self) -> int:
@@ -85,7 +86,10 @@ class ReducedModel:
         back to :meth:`solve` without a cache folder."""
         from .aot import exported_solve
 
-        fn = exported_solve(self)
+        if self._exported is False:  # loaded once per model: later calls reuse it
+            fn = exported_solve(self)
+            self._exported = None if fn is None else jax.jit(fn)
+        fn = self._exported
         if fn is None:
             return self.solve(mu)
         a = activation_history(mu, self.times)

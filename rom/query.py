@@ -20,7 +20,7 @@ from fullfe.profiles import Profile, get_profile
 
 from .errors import TARGETS, output_errors, summary
 from .io import load_reductor, read_meta
-from .model import ReducedSolution
+from .model import ReducedModel, ReducedSolution
 from .train import grid_rate
 
 log = logging.getLogger(__name__)
@@ -89,14 +89,22 @@ def envelope_warnings(profile: Profile, meta: dict, times: np.ndarray) -> list[s
     return out
 
 
+def load_query_model(fom: MuscleModel, rom_file: Path) -> tuple[ReducedModel, dict]:
+    """The reduced model saved at ``rom_file`` (for ``fom``) and its metadata: what
+    :func:`query` answers with (a resident process loads it once: ``analysis.resident``)."""
+    return load_reductor(rom_file, fom).reduce(), read_meta(rom_file)
+
+
 def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = False,
-          verify: bool = False, fallback: bool = True) -> QueryResult:
+          verify: bool = False, fallback: bool = True,
+          loaded: tuple[ReducedModel, dict] | None = None) -> QueryResult:
     """Run ``spec`` through the saved reduced model and write ``OUT/query/<name>/``:
     ``timeseries.csv`` and ``meta.json`` (``source``, the estimate, whether it converged).
     When the reduced answer cannot be trusted (not converged, or an estimated error beyond
-    its target) and ``fallback``, the FE runs instead, and its answer is written."""
-    rom = load_reductor(rom_file, fom).reduce()
-    meta = read_meta(rom_file)
+    its target) and ``fallback``, the FE runs instead, and its answer is written.
+    ``loaded``: the model and metadata of ``rom_file`` already loaded
+    (:func:`load_query_model`)."""
+    rom, meta = loaded if loaded is not None else load_query_model(fom, rom_file)
     profile = get_profile(spec, duration=float(fom.cfg["time"]["duration"]))
     for w in envelope_warnings(profile, meta, rom.times):
         warnings.warn(f"query outside the training envelope: {w}", stacklevel=2)
