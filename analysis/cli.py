@@ -294,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="training profiles (default: the config's [rom] training, six)")
     group = tr.add_mutually_exclusive_group()
     group.add_argument("--modes", type=int, default=None,
-                       help="number of POD modes (default: the config's [rom] modes, 30)")
+                       help="number of POD modes (default: the config's [rom] modes)")
     group.add_argument("--tol", type=float, default=None, help="POD relative tolerance")
     tr.add_argument("--config", default=None, help="the configuration of the FE results")
     tr.set_defaults(func=_rom_train)

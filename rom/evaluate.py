@@ -29,8 +29,7 @@ from fullfe.progress import Progress
 
 from .calibration import ErrorModel
 from .errors import TARGETS, output_errors, summary
-from .greedy import BUCKET, greedy, group_errors
-from .indicator import vector
+from .greedy import BUCKET, add_pair, calibration_runs, greedy
 from .io import load_reductor, read_meta, save_reductor
 from .query import require_converged
 from .settings import RomSettings
@@ -111,15 +110,11 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
              f"{', '.join(settings.training)}")
     reductor, meta, state = greedy(fom, out, settings, [snaps[n] for n in settings.training],
                                    jobs=jobs)
+    meta["calibration_runs"] = calibration_runs(fom, out, settings, reductor, state, jobs=jobs)
     model = reductor.reduce()
     for name, snap in snaps.items():
-        if name in settings.training:
-            continue
-        sol = model.solve(name)
-        if sol.all_converged and sol.estimate is not None and sol.estimate.indicators:
-            state.X.append(vector(sol.estimate.indicators))
-            state.E.append(group_errors(sol.history, snap.history))
-            state.names.append(name)
+        if name not in settings.training:
+            add_pair(state, model.solve(name), snap, name)
     if len(state.X) >= MIN_CALIBRATION:
         reductor.error_model = ErrorModel.fit(np.stack(state.X), np.stack(state.E))
         meta["calibration"] = {"histories": state.names, "z": dict(zip(

@@ -91,9 +91,22 @@ def group_errors(approx, ref) -> np.ndarray:
     return np.array([max(worst[q] for q in qs) for qs in GROUPS.values()])
 
 
+FORCE_FLOOR = 1e-9
+"""N: the FE's absolute residual floor. A history whose force never exceeds it (no
+activation: a random history can stay at zero) has no relative error to learn from."""
+
+
+def informative(snap: Snapshots) -> bool:
+    """Whether an FE history can calibrate the error model: it has a force to be off by."""
+    return bool(np.max(np.abs(snap.history.force)) > FORCE_FLOOR)
+
+
 def _score(sol, model: ErrorModel | None) -> float:
     """How far a screened answer may be off, relative to its targets (> 1: beyond them).
-    Without an error model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1)."""
+    Without an error model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1).
+    An activation that stays at zero scores 0: its answer is the rest state, exactly."""
+    if not np.any(sol.history.activation > 0):
+        return 0.0
     if not sol.all_converged or sol.estimate is None or not sol.estimate.indicators:
         return np.inf
     if model is None:
@@ -147,6 +160,57 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
     return reductor, meta, state
 
 
+def add_pair(state: GreedyState, sol, snap: Snapshots, name: str) -> bool:
+    """Record the calibration pair (indicator features, true errors) of the reduced answer
+    ``sol`` against the FE's ``snap``, when it has both and the history is informative."""
+    if not (sol.all_converged and sol.estimate is not None and sol.estimate.indicators
+            and informative(snap)):
+        return False
+    state.X.append(vector(sol.estimate.indicators))
+    state.E.append(group_errors(sol.history, snap.history))
+    state.names.append(name)
+    return True
+
+
+def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: GreedyState,
+                     jobs: int | None = None) -> list[str]:
+    """FE runs of the ``[rom] calibration_runs`` candidates the greedy did not run whose
+    screened bounds (by the final model) are worst: pairs for the error model only, never
+    trained on, of the final model itself (the greedy's pairs come from its earlier
+    iterations). Written under ``out/rom/calibration``; returns the histories added."""
+    done = {e["candidate"] for e in state.log}
+    pool = [s for s in candidate_specs(settings.greedy_candidates) if s not in done]
+    if not settings.calibration_runs or not pool:
+        return []
+    model = reductor.reduce(bucket=BUCKET)
+    sols, scores = {}, {}
+    with Progress(len(pool), "calibration screening") as bar:
+        for spec in pool:
+            sols[spec] = model.solve(spec)
+            scores[spec] = _score(sols[spec], reductor.error_model)
+            bar.advance()
+    picks = [s for s in sorted(pool, key=lambda s: -scores[s]) if scores[s] > 0]
+    picks = picks[:settings.calibration_runs]
+    T = float(fom.cfg["time"]["duration"])
+    profiles = [get_profile(p, duration=T) for p in picks]
+    base = Path(out) / "rom" / "calibration"
+    failures = run_sweep(profiles, fom.cfg, base, jobs=min(len(profiles), jobs or len(
+        os.sched_getaffinity(0))))
+    failed = {f["profile"]["name"] for f in failures}
+    added = []
+    for spec, prof in zip(picks, profiles, strict=True):
+        if prof.name in failed:
+            log.warning(f"calibration: the FE failed on {spec}: left out")
+            continue
+        snap = load_snapshots(base / "fe" / prof.name)
+        if add_pair(state, sols[spec], snap, prof.name):
+            added.append(prof.name)
+            true = state.E[-1]
+            log.info(f"calibration: {spec}: score {scores[spec]:.3g}, true error " + ", ".join(
+                f"{g} {e:.2%}" for g, e in zip(GROUPS, true, strict=True)))
+    return added
+
+
 def _add(fom, out: Path, state: GreedyState, picks, sols, scores, T: float,
          jobs: int | None) -> None:
     """FE runs of the picked candidates (in parallel, under ``out/rom/greedy``), their
@@ -163,10 +227,8 @@ def _add(fom, out: Path, state: GreedyState, picks, sols, scores, T: float,
         snap = load_snapshots(base / "fe" / prof.name)
         sol = sols[spec]
         true = group_errors(sol.history, snap.history) if sol.all_converged else None
-        if true is not None and sol.estimate is not None and sol.estimate.indicators:
-            state.X.append(vector(sol.estimate.indicators))
-            state.E.append(true)
-            state.names.append(prof.name)
+        if true is not None:
+            add_pair(state, sol, snap, prof.name)
         state.train.append(snap)
         entry = {"candidate": spec, "score": float(scores[spec]),
                  "true": None if true is None else dict(zip(GROUPS, true.tolist(), strict=True))}

@@ -37,7 +37,8 @@ class RomSettings:
     ``rate_lag``: the lag of the fibre stretch rate (s); ``xtol``: Newton's step tolerance;
     ``indicator_modes``: the extra POD modes of the error indicator; ``greedy_budget``: FE runs
     the greedy training may add; ``greedy_candidates``: histories it screens;
-    ``greedy_per_iteration``: FE runs per iteration (in parallel).
+    ``greedy_per_iteration``: FE runs per iteration (in parallel); ``calibration_runs``: FE runs
+    of further candidates that only calibrate the error model.
     """
 
     training: tuple[str, ...]
@@ -52,6 +53,7 @@ class RomSettings:
     greedy_budget: int
     greedy_candidates: int
     greedy_per_iteration: int
+    calibration_runs: int
 
     def __post_init__(self):
         from fullfe.profiles import get_profile
@@ -77,6 +79,7 @@ class RomSettings:
         _positive(self.greedy_budget, "greedy_budget", integer=True, zero=True)
         _positive(self.greedy_candidates, "greedy_candidates", integer=True)
         _positive(self.greedy_per_iteration, "greedy_per_iteration", integer=True)
+        _positive(self.calibration_runs, "calibration_runs", integer=True, zero=True)
 
     @classmethod
     def from_config(cls, cfg: dict[str, Any]) -> RomSettings:

@@ -50,7 +50,8 @@ def e2e(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("e2e") / "out"
     cfg = coarse_config(steps=8, rom={"training": ["L_A0.5", "NL10_A0.1"], "modes": 8,
-                                      "indicator_modes": 4, "greedy_budget": 0})
+                                      "indicator_modes": 4, "greedy_budget": 0,
+                                      "calibration_runs": 0})
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
         status = reproduce(out, cfg, profiles=E2E_PROFILES, jobs=1)

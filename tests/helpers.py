@@ -20,6 +20,7 @@ def coarse_config(steps: int = 10, **overrides):
 TRAINED_PROFILES = ("L_A0.1", "L_A0.5", "NL10_A0.1", "NL10_A0.5")
 TRAINED_CALIBRATION = ("L_A0.3", "L_A1.0", "NL5_A0.3", "NL5_A0.7", "NL10_A0.3", "NL10_A0.7")
 TRAINED_ROM = {"modes": 12, "indicator_modes": 4, "greedy_budget": 2, "greedy_candidates": 4,
+               "calibration_runs": 2,
                "training": list(TRAINED_PROFILES)}
 """The ``trained`` fixture's model (conftest): the FE of the training and the calibration
 profiles (held out of the training: the inference tests' measurements) on a coarse model of

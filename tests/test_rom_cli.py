@@ -10,6 +10,7 @@ import pytest
 from fullfe.history import COLUMNS
 from fullfe.model import build_model
 from fullfe.profiles import get_profile
+from rom.greedy import GreedyState, _score, add_pair, informative
 from rom.io import load_rom, read_meta
 from rom.query import envelope_warnings, query
 from rom.settings import RomSettings
@@ -17,7 +18,7 @@ from rom.train import rom_path, train
 
 from .helpers import TRAINED_PROFILES as TRAIN
 from .helpers import TRAINED_ROM as ROM
-from .helpers import coarse_config
+from .helpers import coarse_config, history_of
 
 
 def test_train_writes_provenance_and_calibration(trained):
@@ -27,6 +28,10 @@ def test_train_writes_provenance_and_calibration(trained):
     assert meta["training_profiles"][:4] == list(TRAIN) and meta["settings"]["modes"] == 12
     assert meta["greedy"]["fe_runs"] == 2 and len(meta["greedy"]["iterations"]) == 2
     assert len(meta["calibration"]["histories"]) >= 6  # greedy's and the held-out Table 4
+    # the calibration runs: candidates the greedy did not run, calibrating and never trained on
+    extra = meta["calibration_runs"]
+    assert len(extra) == 2 and set(extra) <= set(meta["calibration"]["histories"])
+    assert not set(extra) & set(meta["training_profiles"])
     assert meta["config"] == fom.cfg
     model = load_rom(out)  # rebuilt from the file alone, error model included
     assert model.n_modes == 12 and model.reductor.error_model is not None
@@ -109,3 +114,23 @@ def test_settings_are_validated():
             base.replace(**change)
     with pytest.raises(ValueError, match="unknown key.*modez"):
         RomSettings.from_config({**cfg, "rom": {**cfg["rom"], "modez": 3}})
+
+
+def test_a_history_without_activation_is_neither_run_nor_calibrated_on():
+    """``random:seed=20`` stays at zero: its answer is the rest state, exactly. The greedy
+    spends no FE run on it, and it is no calibration pair (no force to be off by)."""
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, 1.0, 11)
+    a = np.array([get_profile("random:seed=20")(x) for x in t])
+    assert np.all(a == 0)
+    zero = history_of(t, a, np.zeros_like(t), lambda r, q: 0.0)
+    sol = SimpleNamespace(history=zero, all_converged=True, estimate=None)
+    assert _score(sol, None) == 0.0
+    state = GreedyState([])
+    assert not informative(SimpleNamespace(history=zero))
+    assert not add_pair(state, sol, SimpleNamespace(history=zero), "random_20") and not state.X
+    active = history_of(t, t, 0.1 * t, lambda r, q: 0.0)
+    assert informative(SimpleNamespace(history=active))
+    assert _score(SimpleNamespace(history=active, all_converged=True, estimate=None),
+                  None) == np.inf  # no estimate: the worst, as before
