@@ -27,7 +27,11 @@ def trained():
 
 def test_default_settings_are_within_the_targets_on_held_out_profiles(trained):
     fom, _, reductor, meta = trained
-    assert meta["modes"] == RomSettings.from_config(fom.cfg).modes
+    settings = RomSettings.from_config(fom.cfg)
+    sv = np.asarray(meta["singular_values"])
+    kept = int(np.sum(sv > settings.pod_rtol * sv[0]))  # what the POD's tolerance allows
+    # the default modes, or (this coarse model's fewer snapshots) all that the tolerance keeps
+    assert meta["modes"] == min(settings.modes, kept - settings.indicator_modes)
     rom = reductor.reduce()
     for name in HELD_OUT:
         sol = rom.solve(name)
