@@ -103,11 +103,14 @@ def _captured_log():
     handler = Collect(logging.INFO)
     handler.setFormatter(logging.Formatter("%(message)s"))
     root = logging.getLogger()
+    level = root.level
     root.addHandler(handler)
+    root.setLevel(min(level, logging.INFO) if level else logging.INFO)  # as the CLI logs
     try:
         yield lines
     finally:
         root.removeHandler(handler)
+        root.setLevel(level)
 
 
 class Answerer:

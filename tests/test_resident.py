@@ -84,11 +84,6 @@ def test_a_resident_process_answers_as_the_query_itself(trained, tmp_path, monke
         assert main(["query", "--profile", "nonlinear:k=-2,A0=0.5", "--rom", str(rom_file),
                      "--config", "coarse.toml", "--out", "bad"]) == 2
         assert "pennate: error:" in capsys.readouterr().err
-        os.utime(rom_file, ns=(time.time_ns(), time.time_ns()))  # retrained: loaded again
-        answer = ask(server.path, {"query": {"profile": "L_A0.3", "csv": None, "out": "again",
-                                             "plot": False, "verify": False,
-                                             "no_fallback": False}, "cwd": str(tmp_path)})
-        assert answer["status"] == 0 and any("loading it again" in m for m in answer["stderr"])
     finally:
         server.stop()
         thread.join(timeout=30)
@@ -134,3 +129,23 @@ def test_pennate_serve_answers_a_new_process_that_imports_no_jax(trained, tmp_pa
         server.wait(timeout=60)
     assert server.returncode == 0 and not path.exists(), log.read_text()
     assert "serving" in log.read_text() and "query NL5_A0.5: exit status 0" in log.read_text()
+
+
+def test_a_changed_model_file_is_loaded_again(tmp_path, monkeypatch):
+    """The server compares the file's signature at each query (loading itself is the tests
+    above; here it is counted, not done)."""
+    rom_file = tmp_path / "rom.npz"
+    rom_file.write_bytes(b"one")
+    loads = []
+    answerer = Answerer.__new__(Answerer)
+    answerer.rom_file = rom_file
+    monkeypatch.setattr(Answerer, "_load", lambda self: (
+        loads.append(1), setattr(self, "signature", self._signature())))
+    monkeypatch.setattr(Answerer, "_query", lambda self, q: (0, ["answered"]))
+    answerer._load()
+    request = {"protocol": 1, "query": {}, "cwd": str(tmp_path)}
+    assert answerer(request)["stdout"] == ["answered"] and len(loads) == 1
+    rom_file.write_bytes(b"retrained")  # another size: changed
+    answer = answerer(request)
+    assert len(loads) == 2 and any("loading it again" in m for m in answer["stderr"])
+    assert answerer({"protocol": 0})["status"] == 2  # another request format: a clear error
