@@ -127,8 +127,6 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
     """Run the weak greedy; returns ``(reductor, meta, state)``, the reductor of the final
     training set with its error model attached. ``jobs``: processes for an iteration's FE
     runs (None: one per run, up to the CPUs; 1: in this process)."""
-    cfg = fom.cfg
-    T = float(cfg["time"]["duration"])
     state, cache = GreedyState(list(seed)), {} if cache is None else cache
     pool = [s for s in candidate_specs(settings.greedy_candidates)]
     spent = 0
@@ -138,13 +136,8 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
         reductor.envelope = meta["envelope"]
         if spent >= settings.greedy_budget or not pool:
             break
-        model = reductor.reduce(bucket=BUCKET)
-        scores, sols = {}, {}
-        with Progress(len(pool), f"greedy screening ({len(state.train)} histories)") as bar:
-            for spec in pool:
-                sols[spec] = model.solve(spec)
-                scores[spec] = _score(sols[spec], reductor.error_model)
-                bar.advance()
+        sols, scores = _screen(reductor, pool, f"greedy screening ({len(state.train)} "
+                                               f"histories)")
         worst = sorted(pool, key=lambda s: -scores[s])
         k = min(settings.greedy_per_iteration, settings.greedy_budget - spent)
         if reductor.error_model is not None and scores[worst[0]] <= 1.0:
@@ -152,7 +145,7 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
                      f"{scores[worst[0]]:.2f} of its bound): done")
             break
         picks = worst[:k]
-        _add(fom, out, state, picks, sols, scores, T, jobs)
+        _add(fom, out, state, picks, sols, scores, jobs)
         pool = [s for s in pool if s not in picks]
         spent += len(picks)
     meta["greedy"] = {"fe_runs": spent, "training": [s.name for s in state.train],
@@ -182,53 +175,57 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     pool = [s for s in candidate_specs(settings.greedy_candidates) if s not in done]
     if not settings.calibration_runs or not pool:
         return []
+    sols, scores = _screen(reductor, pool, "calibration screening")
+    picks = [s for s in sorted(pool, key=lambda s: -scores[s]) if scores[s] > 0]
+    added = []
+    for spec, name, snap in _fe_runs(fom, Path(out) / "rom" / "calibration",
+                                     picks[:settings.calibration_runs], jobs, "calibration"):
+        if add_pair(state, sols[spec], snap, name):
+            added.append(name)
+            log.info(f"calibration: {spec}: score {scores[spec]:.3g}, true error " + ", ".join(
+                f"{g} {e:.2%}" for g, e in zip(GROUPS, state.E[-1], strict=True)))
+    return added
+
+
+def _screen(reductor, pool: list[str], label: str) -> tuple[dict, dict]:
+    """Every candidate of ``pool`` solved by ``reductor``'s model: ``(solutions, scores)``."""
     model = reductor.reduce(bucket=BUCKET)
     sols, scores = {}, {}
-    with Progress(len(pool), "calibration screening") as bar:
+    with Progress(len(pool), label) as bar:
         for spec in pool:
             sols[spec] = model.solve(spec)
             scores[spec] = _score(sols[spec], reductor.error_model)
             bar.advance()
-    picks = [s for s in sorted(pool, key=lambda s: -scores[s]) if scores[s] > 0]
-    picks = picks[:settings.calibration_runs]
+    return sols, scores
+
+
+def _fe_runs(fom, base: Path, picks: list[str], jobs: int | None, what: str) -> list:
+    """The FE of the ``picks``, run in parallel under ``base``: ``(spec, name, snapshots)`` of
+    each that ran (a failure is logged and left out)."""
+    if not picks:
+        return []
     T = float(fom.cfg["time"]["duration"])
     profiles = [get_profile(p, duration=T) for p in picks]
-    base = Path(out) / "rom" / "calibration"
     failures = run_sweep(profiles, fom.cfg, base, jobs=min(len(profiles), jobs or len(
         os.sched_getaffinity(0))))
     failed = {f["profile"]["name"] for f in failures}
-    added = []
+    runs = []
     for spec, prof in zip(picks, profiles, strict=True):
         if prof.name in failed:
-            log.warning(f"calibration: the FE failed on {spec}: left out")
-            continue
-        snap = load_snapshots(base / "fe" / prof.name)
-        if add_pair(state, sols[spec], snap, prof.name):
-            added.append(prof.name)
-            true = state.E[-1]
-            log.info(f"calibration: {spec}: score {scores[spec]:.3g}, true error " + ", ".join(
-                f"{g} {e:.2%}" for g, e in zip(GROUPS, true, strict=True)))
-    return added
+            log.warning(f"{what}: the FE failed on {spec}: left out")
+        else:
+            runs.append((spec, prof.name, load_snapshots(base / "fe" / prof.name)))
+    return runs
 
 
-def _add(fom, out: Path, state: GreedyState, picks, sols, scores, T: float,
-         jobs: int | None) -> None:
+def _add(fom, out: Path, state: GreedyState, picks, sols, scores, jobs: int | None) -> None:
     """FE runs of the picked candidates (in parallel, under ``out/rom/greedy``), their
     calibration pairs and their snapshots."""
-    base = Path(out) / "rom" / "greedy"
-    profiles = [get_profile(p, duration=T) for p in picks]
-    jobs = min(len(profiles), jobs or len(os.sched_getaffinity(0)))
-    failures = run_sweep(profiles, fom.cfg, base, jobs=jobs)
-    failed = {f["profile"]["name"] for f in failures}
-    for spec, prof in zip(picks, profiles, strict=True):
-        if prof.name in failed:
-            log.warning(f"greedy: the FE failed on {spec}: left out")
-            continue
-        snap = load_snapshots(base / "fe" / prof.name)
+    for spec, name, snap in _fe_runs(fom, Path(out) / "rom" / "greedy", picks, jobs, "greedy"):
         sol = sols[spec]
         true = group_errors(sol.history, snap.history) if sol.all_converged else None
         if true is not None:
-            add_pair(state, sol, snap, prof.name)
+            add_pair(state, sol, snap, name)
         state.train.append(snap)
         entry = {"candidate": spec, "score": float(scores[spec]),
                  "true": None if true is None else dict(zip(GROUPS, true.tolist(), strict=True))}
