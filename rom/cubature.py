@@ -38,6 +38,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy.linalg.blas import dsyrk
 
 from fullfe.assembly import element_dofs, quad_geometry
 from fullfe.element_point import point_residual
@@ -131,6 +132,14 @@ fraction of the block's largest along the history: near a rest state the totals 
 unit scale there would ask the fit for the round-off."""
 
 
+def _columns(f, phi):
+    """The projected point forces (s, 3, r, P) of point forces ``f`` (s, 3, P, 8) on the
+    basis rows ``phi`` (P, 8, r): per point one matrix product (``einsum`` would loop)."""
+    s, b, p, j = f.shape
+    out = np.matmul(f.transpose(2, 0, 1, 3).reshape(p, s * b, j), phi)  # (P, s b, r)
+    return out.reshape(p, s, b, -1).transpose(1, 2, 3, 0)
+
+
 def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
     """The normal equations of the fit: the Gram of the scaled point columns and the right
     side (both over every point of every group, in :func:`all_points` order)."""
@@ -138,14 +147,14 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
     dofs = element_dofs(fom.mesh)
     phis = [basis_full[dofs[e]].astype(np.float32) for _, _, e, _ in groups]  # (P, 8, r)
     n = sum(p.shape[0] for p in phis)
-    gram, rhs, bb = np.zeros((n, n)), np.zeros(n), 0.0
+    gram, rhs, bb = np.zeros((n, n), order="F"), np.zeros(n), 0.0
     total = sum(f[0].shape[0] for f in forces)
     thin = max(1, int(np.ceil(total / MAX_STATES)))
     for per_group in forces:  # one history
         keep = np.unique(np.r_[np.arange(0, per_group[0].shape[0], thin),
                                per_group[0].shape[0] - 1])
         per_group = [f[keep] for f in per_group]
-        C = np.concatenate([np.einsum("sbpj,pjr->sbrp", f, phi) for f, phi in
+        C = np.concatenate([_columns(f, phi) for f, phi in
                             zip(per_group, phis, strict=True)], axis=-1)  # (s, 3, r, n)
         C = C.astype(np.float64)  # the sum in float32 would not be the columns' sum
         target = C.sum(axis=-1)  # exact weights: x = 1
@@ -154,9 +163,10 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
         keep = norms > 0
         G = (C[keep] / norms[keep][:, None, None]).reshape(-1, n)
         t = (target[keep] / norms[keep][:, None]).reshape(-1)
-        gram += G.T @ G
+        gram = dsyrk(1.0, G.T, c=gram, beta=1.0, overwrite_c=True)  # the upper triangle
         rhs += G.T @ t
         bb += float(t @ t)
+    gram = np.triu(gram) + np.triu(gram, 1).T
     return gram, rhs, bb
 
 

@@ -190,13 +190,10 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
 def _screen(reductor, pool: list[str], label: str) -> tuple[dict, dict]:
     """Every candidate of ``pool`` solved by ``reductor``'s model: ``(solutions, scores)``."""
     model = reductor.reduce(bucket=BUCKET)
-    sols, scores = {}, {}
     with Progress(len(pool), label) as bar:
-        for spec in pool:
-            sols[spec] = model.solve(spec)
-            scores[spec] = _score(sols[spec], reductor.error_model)
-            bar.advance()
-    return sols, scores
+        solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
+    sols = dict(zip(pool, solved, strict=True))
+    return sols, {spec: _score(sol, reductor.error_model) for spec, sol in sols.items()}
 
 
 def _fe_runs(fom, base: Path, picks: list[str], jobs: int | None, what: str) -> list:

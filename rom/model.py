@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import jax
@@ -97,26 +100,51 @@ class ReducedModel:
         out = jax.tree.map(np.asarray, fn(jnp.asarray(a)))
         return self._finish(out, a, time.perf_counter() - t0)
 
-    def solve_many(self, mus, vectorize: bool | None = None) -> list[ReducedSolution]:
-        """Outputs of several profiles in one call. ``vectorize``: ``vmap`` over the profiles
-        with a fixed number of Newton evaluations per step (the batched path), a member it
-        flags as unconverged solved again by the robust path; else one robust solve after
-        the other (the compiled program of :meth:`solve`: no second compilation; a solve
-        of 0.1 s or more leaves nothing to gain from one call). ``None`` (default):
-        vectorised where JAX runs on an accelerator, sequential on a CPU (where it measured
-        faster: ``pennate bench rom``)."""
+    def solve_many(self, mus, vectorize: bool | None = None, workers: int | None = None,
+                   done=None) -> list[ReducedSolution]:
+        """Outputs of several profiles in one call, in their order. ``vectorize``: ``vmap``
+        over the profiles with a fixed number of Newton evaluations per step (the batched
+        path), a member it flags as unconverged solved again by the robust path; else robust
+        solves (the compiled program of :meth:`solve`: no second compilation), ``workers`` of
+        them at a time in threads (default: the usable cores; JAX runs a solve without the
+        GIL, so the cores share the batch). ``None`` (default): vectorised where JAX runs on
+        an accelerator, threads on a CPU (where they measured faster: ``pennate bench rom``).
+        ``done(i, solution)``: called as each profile is solved (progress)."""
         if vectorize is None:
             vectorize = jax.default_backend() != "cpu"
         A = np.stack([activation_history(m, self.times) for m in mus])
         if not vectorize:
-            return [self.solve(a) for a in A]
+            return self._threaded(A, workers, done)
         t0 = time.perf_counter()
         out = jax.tree.map(np.asarray, solve_vmap(self.op, jnp.asarray(self.times),
                                                   jnp.asarray(A), self.control))
         wall = (time.perf_counter() - t0) / len(mus)
         res = [self._finish(jax.tree.map(lambda v, i=i: v[i], out), A[i], wall)
                for i in range(len(mus))]
-        return [r if r.all_converged else self.solve(A[i]) for i, r in enumerate(res)]
+        res = [r if r.all_converged else self.solve(A[i]) for i, r in enumerate(res)]
+        for i, r in enumerate(res):
+            if done is not None:
+                done(i, r)
+        return res
+
+    def _threaded(self, A: np.ndarray, workers: int | None, done) -> list[ReducedSolution]:
+        n = len(A)
+        workers = max(1, min(n, workers or len(os.sched_getaffinity(0))))
+        out: list = [None] * n
+        lock = threading.Lock()
+
+        def one(i):
+            out[i] = self.solve(A[i])
+            if done is not None:
+                with lock:  # one report at a time
+                    done(i, out[i])
+
+        if n:
+            one(0)  # compiles (once) before the threads share the program
+        with ThreadPoolExecutor(workers) as pool:
+            for f in [pool.submit(one, i) for i in range(1, n)]:
+                f.result()  # re-raises a worker's error
+        return out
 
     def roi_outputs(self, fields) -> dict[str, np.ndarray]:
         """The RoI columns from the RoI points' fields (F-bar, S, S_vol), each (nt, m, ...),

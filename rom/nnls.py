@@ -10,13 +10,14 @@ The normal equations square the conditioning: solved on them, the active set cyc
 column is added and dropped again) long before the tolerance. So the Gram is first
 factorised, :math:`G^TG = V\Lambda V^T`, and the fit is made on the short, well-conditioned
 :math:`M = \Lambda^{1/2}V^T` (its rows are the empirical cubature's orthogonal basis of the
-integrand snapshots, Hernández et al. 2017), with least squares by QR at each step:
+integrand snapshots, Hernández et al. 2017), with least squares by a QR updated column by column:
 :math:`\|Mx - b\|^2 + (t^Tt - b^Tb) = \|Gx - t\|^2` for :math:`b = \Lambda^{-1/2}V^TG^Tt`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import qr_delete, solve_triangular
 
 EIG_FLOOR = 1e-15
 """Eigenvalues of the Gram below this fraction of the largest are dropped: below the round-off
@@ -32,6 +33,7 @@ def greedy_nnls(gram: np.ndarray, c: np.ndarray, bb: float, rtol: float,
     max_nonzero = n if max_nonzero is None else int(max_nonzero)
     x, active = np.zeros(n), np.zeros(n, dtype=bool)
     stalled = np.zeros(n, dtype=bool)
+    qr = _ActiveQR(M, b)
 
     def res2(x):
         r = b - M @ x
@@ -47,7 +49,7 @@ def greedy_nnls(gram: np.ndarray, c: np.ndarray, bb: float, rtol: float,
         if grad[j] <= 0:
             break
         active[j] = True
-        x = _inner(M, b, x, active)
+        x = _inner(M, b, x, active, qr)
         stalled[j] = not active[j]  # refused at once: do not try it again before another
         if active[j]:
             stalled[:] = False
@@ -67,13 +69,13 @@ def _factor(gram, c, bb):
     return M, b, max(bb - float(b @ b), 0.0)
 
 
-def _inner(M, b, x, active):
-    """Least squares on the active columns (QR), stepping back (and dropping columns) until
+def _inner(M, b, x, active, qr: _ActiveQR):
+    """Least squares on the active columns, stepping back (and dropping columns) until
     the solution is positive (the inner loop of Lawson-Hanson); updates ``active`` in place."""
     while True:
         idx = np.flatnonzero(active)
         z = np.zeros_like(x)
-        z[idx] = np.linalg.lstsq(M[:, idx], b, rcond=None)[0]
+        z[idx] = qr.solve(idx)
         if np.all(z[idx] > 0):
             return z
         neg = idx[z[idx] <= 0]
@@ -83,3 +85,66 @@ def _inner(M, b, x, active):
         x[~active] = 0.0
         if not active.any():
             return x
+
+
+class _ActiveQR:
+    """The thin QR of the active columns of ``M``, updated as the greedy adds one column
+    (classical Gram-Schmidt, reorthogonalised once: O(m k) per column instead of a new
+    factorisation, O(m k^2)), and downdated by Givens rotations when columns are dropped;
+    least squares by SVD where the active columns are (numerically) dependent."""
+
+    DEPENDENT = 1e-10
+
+    def __init__(self, M, b):
+        self.M, self.b = M, b
+        self._set(np.zeros(0, dtype=int))
+
+    def _set(self, idx):
+        self.idx = idx
+        if idx.size:
+            self.Q, self.R = np.linalg.qr(self.M[:, idx])
+        else:
+            self.Q, self.R = np.zeros((self.M.shape[0], 0)), np.zeros((0, 0))
+        self.qb = self.Q.T @ self.b
+
+    def _append(self, j):
+        v = self.M[:, j].copy()
+        h = self.Q.T @ v
+        v -= self.Q @ h
+        h2 = self.Q.T @ v  # the second pass: orthogonal to round-off
+        v -= self.Q @ h2
+        h += h2
+        rho = np.linalg.norm(v)
+        k = self.idx.size
+        R = np.zeros((k + 1, k + 1))
+        R[:k, :k], R[:k, k], R[k, k] = self.R, h, rho
+        q = v / rho if rho > 0 else v
+        self.Q, self.R = np.column_stack([self.Q, q]), R
+        self.qb = np.append(self.qb, q @ self.b)
+        self.idx = np.append(self.idx, j)
+
+    def _drop(self, k):
+        if k == self.idx.size - 1:  # the last column: the QR of the others is a part of it
+            self.Q, self.R, self.qb = self.Q[:, :k], self.R[:k, :k], self.qb[:k]
+        else:  # Givens rotations from column k on
+            self.Q, self.R = qr_delete(self.Q, self.R, k, 1, which="col")
+            self.qb = self.Q.T @ self.b
+        self.idx = np.delete(self.idx, k)
+
+    def solve(self, idx) -> np.ndarray:
+        """The least-squares coefficients of ``b`` on the columns ``idx`` (in that order)."""
+        want, have = set(idx), set(self.idx.tolist())
+        new = [j for j in idx if j not in have]
+        if len(new) > 1:
+            self._set(np.asarray(idx))
+        else:
+            for k in reversed([k for k, j in enumerate(self.idx) if j not in want]):
+                self._drop(k)
+            if new:
+                self._append(new[0])
+        d = np.abs(np.diag(self.R))
+        if d.size and d.min() <= self.DEPENDENT * d.max():
+            return np.linalg.lstsq(self.M[:, idx], self.b, rcond=None)[0]
+        z = solve_triangular(self.R, self.qb)
+        pos = {j: i for i, j in enumerate(self.idx.tolist())}
+        return z[[pos[j] for j in idx]]

@@ -87,8 +87,9 @@ class CubatureOperator(eqx.Module):
 
 
 def point_u(pts: Points, q):
-    """Nodal displacements (P, 4, 2) of the points' elements at reduced coordinates ``q``."""
-    return jnp.sum(pts.phi * q, axis=-1).reshape(-1, 4, 2)
+    """Nodal displacements (P, 4, 2) of the points' elements at reduced coordinates ``q``
+    (one matrix-vector product: a broadcast product and sum measured 4x slower in XLA)."""
+    return (pts.phi.reshape(-1, pts.phi.shape[-1]) @ q).reshape(-1, 4, 2)
 
 
 def point_c(pts: Points, u_e):
@@ -150,8 +151,8 @@ def advance(material, states, parts, dt):
 
 
 def _project(pts: Points, r):
-    """:math:`\\sum_p \\Phi_p^T r_p` (r,) of point forces ``r`` (P, 8)."""
-    return jnp.sum(pts.phi * r[:, :, None], axis=(0, 1))
+    """:math:`\\sum_p \\Phi_p^T r_p` (r,) of point forces ``r`` (P, 8), one product."""
+    return r.reshape(-1) @ pts.phi.reshape(-1, pts.phi.shape[-1])
 
 
 def residual(op: CubatureOperator, q, frozen, a):
@@ -174,7 +175,7 @@ def residual_tangent(op: CubatureOperator, q, frozen, a):
         r, Kp, (_, _, pp), jm = jax.vmap(point_residual_tangent, in_axes=_P)(
             mat, point_u(pts, q), pts.dNdX, pts.wdet, pts.sel, pts.weight, fz, a)
         R = R + _project(pts, r)
-        Y = jnp.sum(Kp[:, :, :, None] * pts.phi[:, None, :, :], axis=2)  # (P, 8, r)
+        Y = jnp.matmul(Kp, pts.phi)  # (P, 8, r)
         n = pts.phi.shape[-1]
         K = K + pts.phi.reshape(-1, n).T @ Y.reshape(-1, n)
         parts.append(pp)
