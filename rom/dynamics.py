@@ -137,9 +137,7 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
     """From ``t0`` to ``t1`` with cut-back: on a failed Newton solve the (sub)step is halved,
     up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, force, fields,
     evaluations, cutbacks, converged)``."""
-    shapes = jax.eval_shape(lambda: accept(op, st, c.q, _parts_like(op, c, st), t1 - t0,
-                                           c.a)[1:])
-    zeros = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+    zeros = opr.outputs_like(op, st.roi, c.q)
     init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(False),
                 jnp.array(False))
 
@@ -166,11 +164,6 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
     out = jax.lax.while_loop(cond, newton.guarded(cond, body), init)
     return (out.carry, out.states, out.force, out.fields, out.evaluations, out.cuts,
             ~out.failed)
-
-
-def _parts_like(op, c: Carry, st: States):
-    shapes = jax.eval_shape(lambda: opr.residual(op, c.q, _frozen(op, st, 1.0), c.a)[1])
-    return jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
 
 def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):

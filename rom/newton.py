@@ -90,10 +90,9 @@ def robust(op, q0, frozen, a, ctl: NewtonControl):
     correction); a trial that inverts an element or gives a non-finite residual is halved, a
     residual 1e4 times its smallest is divergence. Returns ``(q, K, parts, evaluations,
     converged)``."""
-    shapes = jax.eval_shape(lambda: opr.residual_tangent(op, q0, frozen, a))
-    zeros = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
-    it = _It(q0, jnp.array(jnp.inf), zeros[1], jnp.zeros_like(q0), jnp.array(0.0),
-             jnp.array(True), zeros[2], jnp.array(0), jnp.array(0), jnp.array(False),
+    it = _It(q0, jnp.array(jnp.inf), jnp.zeros((q0.size, q0.size), q0.dtype),
+             jnp.zeros_like(q0), jnp.array(0.0), jnp.array(True),
+             opr.parts_like(op, frozen, a), jnp.array(0), jnp.array(0), jnp.array(False),
              jnp.array(False))
 
     def cond(c: _It):

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 
 from fullfe.element_point import (
     point_fbar,
+    point_frozen_stress,
     point_kinematics,
     point_residual,
     point_residual_tangent,
@@ -181,6 +182,35 @@ def residual_tangent(op: CubatureOperator, q, frozen, a):
         parts.append(pp)
         jmin = jnp.minimum(jmin, jnp.min(jm))
     return R * op.thickness, K * op.thickness, tuple(parts), jmin
+
+
+def _point_shapes(material, frozen, a):
+    """The shapes of one point's ``(S, S_vol, parts)``, traced for that point alone (the
+    solver's loops need zeros of them: tracing a whole residual for its shapes was a large
+    part of the compilation time)."""
+    one = jax.tree.map(lambda x: x[0], frozen)
+    return jax.eval_shape(lambda: point_frozen_stress(material, jnp.ones(3), one, a)[1])
+
+
+def _zeros(shapes, n: int):
+    return jax.tree.map(lambda s: jnp.zeros((n,) + s.shape, s.dtype), shapes)
+
+
+def parts_like(op: CubatureOperator, frozen, a) -> tuple:
+    """Zeros in the structure of :func:`residual`'s parts (per group, leading axis P)."""
+    return tuple(_zeros(_point_shapes(m, fz, a)[2], p.size)
+                 for m, p, fz in zip(op.materials, op.newton, frozen, strict=True))
+
+
+def outputs_like(op: CubatureOperator, roi_states, q):
+    """Zeros in the structure of a step's outputs: ``(force, ((F-bar, S, S_vol) at the RoI
+    points, indicator residual))`` (:func:`outputs`, :func:`indicator_residual`)."""
+    m = op.roi.size
+    mat = op.materials[op.roi_group]
+    S, S_vol, _ = _point_shapes(mat, freeze(mat, roi_states, 1.0), 0.0)
+    n_ind = op.indicator[0].phi.shape[-1] if op.indicator else 1
+    fields = (jnp.zeros((m, 2, 2), q.dtype), _zeros(S, m), _zeros(S_vol, m))
+    return jnp.zeros((), q.dtype), (fields, jnp.zeros(n_ind, q.dtype))
 
 
 def _update(material, pts: Points, q, states, dt, a):
