@@ -32,6 +32,7 @@ from .errors import TARGETS, output_errors, summary
 from .greedy import BUCKET, add_pair, calibration_runs, greedy
 from .io import load_reductor, read_meta, save_reductor
 from .query import require_converged
+from .reductor import point_sizes
 from .settings import RomSettings
 from .snapshots import fe_snapshots, load_snapshots
 from .train import fe_results, fit, rom_path
@@ -200,7 +201,7 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
     greedy_dir = out / "rom" / "greedy" / "fe"
     what_if = [n for n in training if n not in snaps]
     pool = {**snaps, **{n: load_snapshots(greedy_dir / n) for n in what_if}}
-    errors, cache = {}, {}
+    errors, cache, sizes = {}, {}, None
     with Progress(len(names), "cross-validation") as bar:
         for name in names:
             folder = out / "rom" / "cv" / name
@@ -209,7 +210,9 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
             if not _up_to_date(folder, "settings_key", key):
                 reductor, meta = fit(fom, [pool[n] for n in rest], settings, quiet=True,
                                      cache=cache, indicator=False)
-                sol = _solve(reductor.reduce(bucket=BUCKET), name)  # folds share a compile
+                model = reductor.reduce(bucket=BUCKET, at_least=sizes)
+                sizes = point_sizes(model.op)  # the next fold shares its compilation if it fits
+                sol = _solve(model, name)
                 write_prediction(folder, sol.history, {
                     "profile": {"name": name}, "held_out": True, "training": rest,
                     "modes": meta["modes"], "points": reductor.n_points,

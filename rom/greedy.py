@@ -35,6 +35,7 @@ from fullfe.sweep import run_sweep
 from .calibration import ErrorModel
 from .errors import output_errors, summary
 from .indicator import vector
+from .reductor import point_sizes
 from .settings import RomSettings
 from .snapshots import Snapshots, load_snapshots
 from .train import fit
@@ -83,6 +84,7 @@ class GreedyState:
     E: list[np.ndarray] = field(default_factory=list)  # their true errors per group
     names: list[str] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)
+    sizes: tuple | None = None  # the point-set sizes screened last (shared compilations)
 
 
 def group_errors(approx, ref) -> np.ndarray:
@@ -137,7 +139,7 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
         if spent >= settings.greedy_budget or not pool:
             break
         sols, scores = _screen(reductor, pool, f"greedy screening ({len(state.train)} "
-                                               f"histories)")
+                                               f"histories)", state)
         worst = sorted(pool, key=lambda s: -scores[s])
         k = min(settings.greedy_per_iteration, settings.greedy_budget - spent)
         if reductor.error_model is not None and scores[worst[0]] <= 1.0:
@@ -175,7 +177,7 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     pool = [s for s in candidate_specs(settings.greedy_candidates) if s not in done]
     if not settings.calibration_runs or not pool:
         return []
-    sols, scores = _screen(reductor, pool, "calibration screening")
+    sols, scores = _screen(reductor, pool, "calibration screening", state)
     picks = [s for s in sorted(pool, key=lambda s: -scores[s]) if scores[s] > 0]
     added = []
     for spec, name, snap in _fe_runs(fom, Path(out) / "rom" / "calibration",
@@ -187,9 +189,12 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     return added
 
 
-def _screen(reductor, pool: list[str], label: str) -> tuple[dict, dict]:
-    """Every candidate of ``pool`` solved by ``reductor``'s model: ``(solutions, scores)``."""
-    model = reductor.reduce(bucket=BUCKET)
+def _screen(reductor, pool: list[str], label: str, state: GreedyState
+            ) -> tuple[dict, dict]:
+    """Every candidate of ``pool`` solved by ``reductor``'s model, padded to at least the
+    point sets screened before (one compilation while they fit): ``(solutions, scores)``."""
+    model = reductor.reduce(bucket=BUCKET, at_least=state.sizes)
+    state.sizes = point_sizes(model.op)
     with Progress(len(pool), label) as bar:
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))

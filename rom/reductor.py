@@ -113,25 +113,30 @@ class GalerkinReductor:
         m = np.isin(element_dofs(self.problem.mesh)[e], self.fom.force_dofs()).astype(float)
         return self.points(e, q, self.wdet[e, q]), jnp.asarray(m)
 
-    def _selected(self, grp, weights, bucket: int | None):
+    def _selected(self, grp, weights, bucket: int | None, at_least: int = 0):
         """The group's points of positive weight: (elements, local points, weights), padded
-        with weight-0 copies to a multiple of ``bucket`` when given."""
+        with weight-0 copies to a multiple of ``bucket`` when given, and to ``at_least``."""
         e, q = np.nonzero(weights[grp.elements] > 0)
         el, w = grp.elements[e], weights[grp.elements[e], q]
         if bucket and e.size:
-            pad = (-e.size) % bucket
+            pad = max((-e.size) % bucket, at_least - e.size)
             el, q, w = (np.concatenate([x, np.repeat(x[:1], pad)]) for x in (el, q, w))
             w[w.size - pad:] = 0.0
         return el, q, w
 
-    def operator(self, rate_lag: float, bucket: int | None = None) -> CubatureOperator:
+    def operator(self, rate_lag: float, bucket: int | None = None,
+                 at_least: tuple | None = None) -> CubatureOperator:
         """The :class:`~rom.operator.CubatureOperator` (materials with the rate lag).
         ``bucket``: pad every point set to a multiple of it with points of weight 0, so that
         models of similar size (a greedy's iterations, cross-validation folds) share one
-        compilation; a query's model is not padded."""
+        compilation, and to at least the sizes ``at_least`` (:func:`point_sizes` of an
+        earlier model: one that fits in them shares its compilation); a query's model is not
+        padded."""
+        least = at_least or ((0,) * len(self.groups), (0,) * len(self.groups))
         newton, force, masks = [], [], []
         for g, grp in enumerate(self.groups):
-            newton.append(self.points(*self._selected(grp, self.weights, bucket)))
+            newton.append(self.points(*self._selected(grp, self.weights, bucket,
+                                                      least[0][g])))
             pts, mask = self._force_points(g)
             force.append(pts)
             masks.append(mask)
@@ -141,28 +146,36 @@ class GalerkinReductor:
         materials = tuple(with_rate_lag(g.material, rate_lag) for g in self.groups)
         return CubatureOperator(materials, tuple(newton), tuple(force), tuple(masks), roi,
                                 float(self.problem.thickness), self.belly,
-                                self._indicator_points(bucket))
+                                self._indicator_points(bucket, least[1]))
 
-    def _indicator_points(self, bucket: int | None) -> tuple:
+    def _indicator_points(self, bucket: int | None, at_least) -> tuple:
         """Per group the indicator cubature's points, on the enriched basis (``()`` without
         an indicator)."""
         if self.indicator is None:
             return ()
         extra, w = self.indicator
         enriched = np.concatenate([self.basis, extra], axis=1)
-        return tuple(self.points(*self._selected(grp, w, bucket), enriched)
-                     for grp in self.groups)
+        return tuple(self.points(*self._selected(grp, w, bucket, n), enriched)
+                     for grp, n in zip(self.groups, at_least, strict=True))
 
     def reduce(self, control: NewtonControl | None = None, rate_lag: float | None = None,
-               bucket: int | None = None) -> ReducedModel:
+               bucket: int | None = None, at_least: tuple | None = None) -> ReducedModel:
         """The reduced model. ``control`` and ``rate_lag`` (the lag of the fibre stretch
         rate, s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
-        ``bucket``: see :meth:`operator`."""
+        ``bucket``, ``at_least``: see :meth:`operator`."""
         settings = RomSettings.from_config(self.fom.cfg)
         control = control or NewtonControl(xtol=settings.xtol)
         lag = float(settings.rate_lag if rate_lag is None else rate_lag)
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")
-        return ReducedModel(self.operator(lag, bucket), self.fom.times(), self.sampler,
+        return ReducedModel(self.operator(lag, bucket, at_least), self.fom.times(),
+                            self.sampler,
                             self.roi_points(), self.fom.geometry.fibre_direction(), control,
                             self)
+
+
+def point_sizes(op: CubatureOperator) -> tuple:
+    """``(Newton point-set sizes, indicator point-set sizes)`` per group of an operator:
+    ``at_least`` for a later model that should share its compilation."""
+    return (tuple(p.size for p in op.newton),
+            tuple(p.size for p in op.indicator) if op.indicator else (0,) * len(op.newton))
