@@ -16,8 +16,8 @@ from fullfe.profiles import get_profile
 from fullfe.quasistatic import solve_quasistatic
 from rom import operator as opr
 from rom.cubature import all_points, cubature_weights, fit_system, point_forces
-from rom.nnls import greedy_nnls
-from rom.reductor import GalerkinReductor
+from rom.nnls import _ActiveQR, greedy_nnls
+from rom.reductor import GalerkinReductor, point_sizes
 from rom.snapshots import fe_snapshots
 
 residual_tangent = jax.jit(opr.residual_tangent)
@@ -66,6 +66,32 @@ def test_every_point_at_its_exact_weight_is_the_unreduced_projection(stepped):
     assert np.max(np.abs(R2 - R)) > 1e-6 * np.abs(R).max()  # the weights do enter
 
 
+def test_padding_to_an_earlier_models_sizes_adds_only_weightless_points(stepped):
+    """A model padded to at least the point sets of an earlier one (so that the two share a
+    compilation) has those sizes and the same reduced residual."""
+    fom, sol, states = stepped
+    rng = np.random.default_rng(4)
+    free = ~fom.problem.constrained()
+    basis = np.linalg.qr(rng.standard_normal((free.sum(), 4)))[0]
+    wdet = GalerkinReductor(fom, basis).wdet
+    red = GalerkinReductor(fom, basis, np.where(rng.random(wdet.shape) < 0.05, wdet, 0.0))
+    plain = red.operator(0.0, bucket=8)
+    newton, _ = point_sizes(plain)
+    assert all(n % 8 == 0 for n in newton)
+    bigger = tuple(n + 13 for n in newton)
+    padded = red.operator(0.0, bucket=8, at_least=(bigger, (0,) * len(bigger)))
+    assert point_sizes(padded)[0] == bigger
+    assert point_sizes(red.operator(0.0, bucket=8, at_least=point_sizes(plain))) == \
+        point_sizes(plain)  # what fits is not padded further
+    q = jnp.asarray(rng.standard_normal(4) * 1e-3)
+    R = []
+    for op in (plain, padded):
+        st = opr.all_init_states(op, q)[0]
+        frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, st, strict=True))
+        R.append(np.asarray(jax.jit(opr.residual)(op, q, frozen, 0.5)[0]))
+    np.testing.assert_allclose(R[1], R[0], rtol=1e-12, atol=1e-14 * np.abs(R[0]).max())
+
+
 def test_the_four_points_of_an_element_are_the_element(stepped):
     fom, sol, states = stepped
     mat = fom.problem.groups()[0].material  # the muscle
@@ -110,6 +136,25 @@ def test_greedy_nnls_at_zero_tolerance_is_the_nnls_optimum():
     _, r_ref = nnls(G, b)
     assert np.all(w >= 0)
     np.testing.assert_allclose(res * np.linalg.norm(b), r_ref, rtol=1e-6)
+
+
+def test_the_updated_qr_solves_as_a_new_least_squares_after_adds_and_drops():
+    """The NNLS's QR, updated column by column and downdated by Givens rotations, gives the
+    least squares of a factorisation from scratch, whatever the order of changes."""
+    rng = np.random.default_rng(3)
+    M, b = rng.standard_normal((60, 30)), rng.standard_normal(60)
+    qr = _ActiveQR(M, b)
+    active: list[int] = []
+    for step in range(40):
+        if active and step % 3 == 2:  # drop one or two, anywhere in the set
+            for j in rng.choice(active, size=min(len(active), 1 + step % 2), replace=False):
+                active.remove(int(j))
+        else:
+            active.append(int(rng.choice([j for j in range(30) if j not in active])))
+        idx = np.sort(active)
+        z = qr.solve(idx)
+        ref = np.linalg.lstsq(M[:, idx], b, rcond=None)[0]
+        np.testing.assert_allclose(z, ref, rtol=1e-9, atol=1e-12)
 
 
 def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cfg):
