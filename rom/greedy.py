@@ -58,9 +58,6 @@ FAMILY_VALIDATION = (
 """The named families' validation histories (other parameter values than the candidates)."""
 BUCKET = 32
 """The iterations' point sets are padded to a multiple of this: they share compilations."""
-GROWTH = 1.15
-"""The greedy's point sets grow as it adds histories: its first screening pads them to this
-factor of what it needs, so that the later iterations fit and share its compilation."""
 CANDIDATE_SEEDS = 1000  # random-family seeds of the candidates start here
 VALIDATION_SEEDS = 1  # ... and of the validation set here (1, 2, ...)
 
@@ -195,15 +192,11 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
 def _screen(reductor, pool: list[str], label: str, state: GreedyState
             ) -> tuple[dict, dict]:
     """Every candidate of ``pool`` solved by ``reductor``'s model, padded to at least the
-    point sets screened before (one compilation while they fit; the first to
-    :data:`GROWTH` times its own): ``(solutions, scores)``."""
-    if state.sizes is None:
-        state.sizes = tuple(tuple(int(np.ceil(GROWTH * n / BUCKET)) * BUCKET for n in sizes)
-                            for sizes in point_sizes(reductor.operator(0.0)))
+    point sets screened before (one compilation while they fit): ``(solutions, scores)``."""
     model = reductor.reduce(bucket=BUCKET, at_least=state.sizes)
     state.sizes = point_sizes(model.op)
-    log.info(f"{label}: {reductor.n_points} cubature points, padded to "
-             f"{sum(state.sizes[0])} (shared compilations)")
+    log.info(f"{label}: {reductor.n_points} cubature points (padded to "
+             f"{sum(state.sizes[0])})")
     with Progress(len(pool), label) as bar:
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))
