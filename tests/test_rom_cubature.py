@@ -84,11 +84,13 @@ def test_padding_to_an_earlier_models_sizes_adds_only_weightless_points(stepped)
     assert point_sizes(red.operator(0.0, bucket=8, at_least=point_sizes(plain))) == \
         point_sizes(plain)  # what fits is not padded further
     q = jnp.asarray(rng.standard_normal(4) * 1e-3)
+    st = [opr.init_states(m, p, q) for m, p in zip(plain.materials, plain.newton, strict=True)]
+    grown = [jax.tree.map(lambda x, k=k: jnp.concatenate([x, jnp.repeat(x[:1], k, axis=0)]), s)
+             for s, k in zip(st, np.subtract(bigger, newton), strict=True)]  # the pads' copies
     R = []
-    for op in (plain, padded):
-        st = opr.all_init_states(op, q)[0]
-        frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, st, strict=True))
-        R.append(np.asarray(jax.jit(opr.residual)(op, q, frozen, 0.5)[0]))
+    for op, states in ((plain, st), (padded, grown)):
+        frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, states, strict=True))
+        R.append(np.asarray(opr.residual(op, q, frozen, 0.5)[0]))  # eager: no compilation
     np.testing.assert_allclose(R[1], R[0], rtol=1e-12, atol=1e-14 * np.abs(R[0]).max())
 
 
