@@ -122,8 +122,8 @@ class ReducedModel:
         res = [self._finish(jax.tree.map(lambda v, i=i: v[i], out), A[i], wall)
                for i in range(len(mus))]
         res = [r if r.all_converged else self.solve(A[i]) for i, r in enumerate(res)]
-        for i, r in enumerate(res):
-            if done is not None:
+        if done is not None:
+            for i, r in enumerate(res):
                 done(i, r)
         return res
 
