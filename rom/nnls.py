@@ -49,7 +49,7 @@ def greedy_nnls(gram: np.ndarray, c: np.ndarray, bb: float, rtol: float,
         if grad[j] <= 0:
             break
         active[j] = True
-        x = _inner(M, b, x, active, qr)
+        x = _inner(x, active, qr)
         stalled[j] = not active[j]  # refused at once: do not try it again before another
         if active[j]:
             stalled[:] = False
@@ -69,7 +69,7 @@ def _factor(gram, c, bb):
     return M, b, max(bb - float(b @ b), 0.0)
 
 
-def _inner(M, b, x, active, qr: _ActiveQR):
+def _inner(x, active, qr: _ActiveQR):
     """Least squares on the active columns, stepping back (and dropping columns) until
     the solution is positive (the inner loop of Lawson-Hanson); updates ``active`` in place."""
     while True:

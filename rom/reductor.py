@@ -169,9 +169,8 @@ class GalerkinReductor:
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")
         return ReducedModel(self.operator(lag, bucket, at_least), self.fom.times(),
-                            self.sampler,
-                            self.roi_points(), self.fom.geometry.fibre_direction(), control,
-                            self)
+                            self.sampler, self.roi_points(),
+                            self.fom.geometry.fibre_direction(), control, self)
 
 
 def point_sizes(op: CubatureOperator) -> tuple:
