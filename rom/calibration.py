@@ -10,7 +10,10 @@ that on the calibration histories themselves no error exceeds its bound.
 
 Everything the model needs is plain arrays (features, targets, kernel hyperparameters, the
 scaling, z), saved with the reduced model (never pickles) and refitted at load with the
-hyperparameters fixed, which is deterministic.
+hyperparameters fixed, which is deterministic. scikit-learn fits the hyperparameters
+(training only); with them fixed, the posterior is a few lines of linear algebra
+(:class:`_Posterior`, checked against scikit-learn's), so that a query does not import
+scikit-learn (a second of a new process's start).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.exceptions import ConvergenceWarning
+from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
 from .indicator import FEATURES
 from .trust import GROUPS
@@ -35,17 +38,46 @@ def _columns(X: np.ndarray) -> np.ndarray:
     return np.asarray(X, dtype=float)[:, idx]
 
 
-def _gp(theta=None):
+def _gp():
+    """The Gaussian process whose hyperparameters the calibration fits (scikit-learn)."""
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
     kernel = (ConstantKernel(1.0, (1e-2, 1e2)) * RBF(np.ones(len(USED)), (1e-1, 1e3))
               + WhiteKernel(1e-2, (1e-6, 1.0)))
-    if theta is not None:
-        kernel = kernel.clone_with_theta(np.asarray(theta, dtype=float))
-    return GaussianProcessRegressor(kernel, normalize_y=True, optimizer=None if theta is not None
-                                    else "fmin_l_bfgs_b", n_restarts_optimizer=0,
+    return GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=0,
                                     random_state=0)
+
+
+class _Posterior:
+    """The posterior of :func:`_gp`'s process with its hyperparameters ``theta`` fixed (log
+    of: the constant, the length scales, the white noise), fitted to ``(X, y)`` with ``y``
+    normalised, as :class:`sklearn.gaussian_process.GaussianProcessRegressor` with
+    ``normalize_y=True`` and its default jitter ``alpha = 1e-10``."""
+
+    def __init__(self, theta, X: np.ndarray, y: np.ndarray):
+        theta = np.exp(np.asarray(theta, dtype=float))
+        self.c, self.length, self.noise = theta[0], theta[1:-1], theta[-1]
+        self.X = np.asarray(X, dtype=float)
+        self.mean, self.std = float(np.mean(y)), float(np.std(y))
+        if self.std == 0.0:
+            self.std = 1.0
+        K = self._k(self.X) + (self.noise + 1e-10) * np.eye(len(self.X))
+        self.L = cho_factor(K, lower=True)
+        self.alpha = cho_solve(self.L, (np.asarray(y, dtype=float) - self.mean) / self.std)
+
+    def _k(self, A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
+        B = A if B is None else B
+        d = (A[:, None, :] - B[None, :, :]) / self.length
+        return self.c * np.exp(-0.5 * np.sum(d * d, axis=-1))
+
+    def predict(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and standard deviation (white noise included) at ``X``."""
+        Ks = self._k(np.asarray(X, dtype=float), self.X)
+        mu = Ks @ self.alpha
+        V = solve_triangular(self.L[0], Ks.T, lower=True)
+        var = np.maximum(self.c + self.noise - np.sum(V * V, axis=0), 0.0)
+        return self.std * mu + self.mean, self.std * np.sqrt(var)
 
 
 @dataclass
@@ -61,7 +93,7 @@ class ErrorModel:
 
     def __post_init__(self):
         Xs = (_columns(self.X) - self.mean) / self.scale
-        self._gps = [_gp(th).fit(Xs, self.Y[:, g]) for g, th in enumerate(self.theta)]
+        self._gps = [_Posterior(th, Xs, self.Y[:, g]) for g, th in enumerate(self.theta)]
 
     @classmethod
     def fit(cls, X: np.ndarray, errors: np.ndarray) -> ErrorModel:
@@ -75,6 +107,8 @@ class ErrorModel:
         mean, scale = cols.mean(axis=0), cols.std(axis=0)
         scale = np.where(scale > 0, scale, 1.0)
         Xs = (cols - mean) / scale
+        from sklearn.exceptions import ConvergenceWarning
+
         theta, z = [], []
         for g in range(Y.shape[1]):
             with warnings.catch_warnings():  # hyperparameters at their bounds: expected
@@ -89,7 +123,7 @@ class ErrorModel:
         xs = (_columns(np.asarray(x, dtype=float)[None]) - self.mean) / self.scale
         est, up = {}, {}
         for g, name in enumerate(GROUPS):
-            mu, sd = self._gps[g].predict(xs, return_std=True)
+            mu, sd = self._gps[g].predict(xs)
             est[name] = float(10.0 ** mu[0])
             up[name] = float(10.0 ** (mu[0] + self.z[g] * sd[0]))
         return est, up
@@ -113,6 +147,6 @@ def _loo_z(Xs: np.ndarray, y: np.ndarray, theta: np.ndarray) -> float:
     worst = -np.inf
     for i in range(y.size):
         keep = np.arange(y.size) != i
-        mu, sd = _gp(theta).fit(Xs[keep], y[keep]).predict(Xs[i:i + 1], return_std=True)
+        mu, sd = _Posterior(theta, Xs[keep], y[keep]).predict(Xs[i:i + 1])
         worst = max(worst, float((y[i] - mu[0]) / max(sd[0], 1e-12)))
     return worst

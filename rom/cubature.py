@@ -120,9 +120,12 @@ def point_forces(fom, snapshot, stride: int) -> list[np.ndarray]:
     return [np.asarray(x[keep], dtype=np.float32) for x in f]
 
 
-MAX_STATES = 480
+MAX_STATES = 240
 """The fit uses at most this many training states in all (each history's evenly thinned):
-the Gram's cost grows with them, its accuracy hardly (the states of a history are close)."""
+the Gram's cost grows with them, its accuracy hardly (the states of a history are close).
+Measured on three leave-one-out folds of the default model (``NL10_A1.0``, ``NL5_A0.7``,
+``L_A0.1`` held out): RoI pressure error 0.42, 0.14, 0.07 % at 480 states, 0.36, 0.26,
+0.05 % at 240, with 352-364 and 348-354 points; the fit's Gram costs half."""
 
 
 STATE_FLOOR = 1e-2
@@ -132,41 +135,57 @@ fraction of the block's largest along the history: near a rest state the totals 
 unit scale there would ask the fit for the round-off."""
 
 
-def _columns(f, phi):
-    """The projected point forces (s, 3, r, P) of point forces ``f`` (s, 3, P, 8) on the
-    basis rows ``phi`` (P, 8, r): per point one matrix product (``einsum`` would loop)."""
+def _point_rows(f, phi):
+    """The projected point forces (P, s 3 r) of point forces ``f`` (s, 3, P, 8) on the basis
+    rows ``phi`` (P, 8, r): per point one matrix product (``einsum`` would loop); a point's
+    row holds its (state, block, mode) components."""
     s, b, p, j = f.shape
-    out = np.matmul(f.transpose(2, 0, 1, 3).reshape(p, s * b, j), phi)  # (P, s b, r)
-    return out.reshape(p, s, b, -1).transpose(1, 2, 3, 0)
+    return np.matmul(f.transpose(2, 0, 1, 3).reshape(p, s * b, j), phi).reshape(p, -1)
+
+
+TRANSPOSE_BLOCK = 256  # points per block of the cast-and-transpose (cache-sized)
 
 
 def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
-    """The normal equations of the fit: the Gram of the scaled point columns and the right
-    side (both over every point of every group, in :func:`all_points` order)."""
+    """The normal equations of the fit: the Gram of the scaled point columns (its upper
+    triangle: what :func:`rom.nnls.greedy_nnls` reads) and the right side (both over every
+    point of every group, in :func:`all_points` order).
+
+    Per history the point rows (state, block, mode) are cast to float64 (the sums need it)
+    and transposed into one buffer block by block, scaled in place by each (state, block)'s
+    norm, and added to the Gram by BLAS ``syrk``."""
     groups = all_points(fom)
     dofs = element_dofs(fom.mesh)
     phis = [basis_full[dofs[e]].astype(np.float32) for _, _, e, _ in groups]  # (P, 8, r)
-    n = sum(p.shape[0] for p in phis)
+    n, r = sum(p.shape[0] for p in phis), phis[0].shape[2]
     gram, rhs, bb = np.zeros((n, n), order="F"), np.zeros(n), 0.0
     total = sum(f[0].shape[0] for f in forces)
     thin = max(1, int(np.ceil(total / MAX_STATES)))
+    buf = np.empty(0)
     for per_group in forces:  # one history
         keep = np.unique(np.r_[np.arange(0, per_group[0].shape[0], thin),
                                per_group[0].shape[0] - 1])
-        per_group = [f[keep] for f in per_group]
-        C = np.concatenate([_columns(f, phi) for f, phi in
-                            zip(per_group, phis, strict=True)], axis=-1)  # (s, 3, r, n)
-        C = C.astype(np.float64)  # the sum in float32 would not be the columns' sum
-        target = C.sum(axis=-1)  # exact weights: x = 1
-        norms = np.linalg.norm(target, axis=-1)  # (s, 3)
-        norms = np.maximum(norms, STATE_FLOOR * norms.max(axis=0))
-        keep = norms > 0
-        G = (C[keep] / norms[keep][:, None, None]).reshape(-1, n)
-        t = (target[keep] / norms[keep][:, None]).reshape(-1)
+        blocks = [_point_rows(f[keep], phi) for f, phi in zip(per_group, phis, strict=True)]
+        target = sum(x.sum(axis=0, dtype=np.float64) for x in blocks)  # exact weights: x = 1
+        norms = np.linalg.norm(target.reshape(keep.size, len(BLOCKS), r), axis=-1)  # (s, 3)
+        norms = np.maximum(norms, STATE_FLOOR * norms.max(axis=0)).ravel()
+        used = np.flatnonzero(np.repeat(norms > 0, r))  # rows of a zero block: none
+        scale = 1.0 / np.repeat(norms, r)[used]
+        if buf.size < used.size * n:  # one buffer for all histories: no new pages each
+            buf = np.empty(used.size * n)
+        G = buf[:used.size * n].reshape(used.size, n)
+        k = 0
+        for x in blocks:
+            x = x if used.size == x.shape[1] else x[:, used]
+            for i in range(0, x.shape[0], TRANSPOSE_BLOCK):
+                part = x[i:i + TRANSPOSE_BLOCK]
+                G[:, k + i:k + i + part.shape[0]] = part.T
+            k += x.shape[0]
+        G *= scale[:, None]
+        t = target[used] * scale
         gram = dsyrk(1.0, G.T, c=gram, beta=1.0, overwrite_c=True)  # the upper triangle
         rhs += G.T @ t
         bb += float(t @ t)
-    gram = np.triu(gram) + np.triu(gram, 1).T
     return gram, rhs, bb
 
 

@@ -8,26 +8,33 @@ holding the tall :math:`G`.
 
 The normal equations square the conditioning: solved on them, the active set cycles (a
 column is added and dropped again) long before the tolerance. So the Gram is first
-factorised, :math:`G^TG = V\Lambda V^T`, and the fit is made on the short, well-conditioned
-:math:`M = \Lambda^{1/2}V^T` (its rows are the empirical cubature's orthogonal basis of the
-integrand snapshots, Hernández et al. 2017), with least squares by a QR updated column by column:
-:math:`\|Mx - b\|^2 + (t^Tt - b^Tb) = \|Gx - t\|^2` for :math:`b = \Lambda^{-1/2}V^TG^Tt`.
+factorised, :math:`G^TG = M^TM` with :math:`M` short (as many rows as the Gram's numerical
+rank), by Cholesky with complete pivoting (LAPACK ``pstrf``), and the fit is made on the
+well-conditioned :math:`M` with least squares by a QR updated column by column:
+:math:`\|Mx - b\|^2 + (t^Tt - b^Tb) = \|Gx - t\|^2` for :math:`M^Tb = G^Tt`. The rows of
+:math:`M` span the integrand snapshots as the empirical cubature's orthogonal basis does
+(Hernández et al. 2017), which an eigendecomposition of the Gram gave before; any
+:math:`M` with :math:`M^TM = G^TG` gives the same active-set iterates (the QR's :math:`R`
+of a set of columns is fixed by their Gram), and the pivoted Cholesky costs a tenth
+(measured on a fold's 3,072-point Gram: 0.2 s against 2.8 s).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.linalg import qr_delete, solve_triangular
+from scipy.linalg.lapack import dpstrf
 
-EIG_FLOOR = 1e-15
-"""Eigenvalues of the Gram below this fraction of the largest are dropped: below the round-off
-of the float32 training data, they carry no information."""
+RANK_FLOOR = 1e-15
+"""The pivoted Cholesky stops where the largest remaining pivot of the Gram is below this
+fraction of its largest diagonal: below the round-off of the float32 training data, what
+is left carries no information."""
 
 
 def greedy_nnls(gram: np.ndarray, c: np.ndarray, bb: float, rtol: float,
                 max_nonzero: int | None = None) -> tuple[np.ndarray, float]:
-    """Greedy NNLS on ``gram`` = GᵀG, ``c`` = Gᵀt, ``bb`` = tᵀt. Returns ``(x,
-    relative_residual)``, the residual :math:`\\|Gx - t\\|/\\|t\\|`."""
+    """Greedy NNLS on ``gram`` = GᵀG (only its upper triangle is read), ``c`` = Gᵀt, ``bb`` =
+    tᵀt. Returns ``(x, relative_residual)``, the residual :math:`\\|Gx - t\\|/\\|t\\|`."""
     M, b, outside = _factor(gram, c, bb)
     n = gram.shape[0]
     max_nonzero = n if max_nonzero is None else int(max_nonzero)
@@ -57,16 +64,24 @@ def greedy_nnls(gram: np.ndarray, c: np.ndarray, bb: float, rtol: float,
 
 
 def _factor(gram, c, bb):
-    """``(M, b, outside)``: :math:`M^TM` = ``gram``, :math:`M^Tb` = ``c`` on the kept
-    eigenvectors, and ``outside`` = :math:`t^Tt - b^Tb`, the part of the target no
+    """``(M, b, outside)``: :math:`M^TM` = ``gram`` (its upper triangle; to the rank floor),
+    :math:`M^Tb` = ``c``, and ``outside`` = :math:`t^Tt - b^Tb`, the part of the target no
     combination of columns reaches."""
-    lam, V = np.linalg.eigh(gram)
-    keep = lam > EIG_FLOOR * max(lam.max(), 0.0)
-    lam, V = lam[keep], V[:, keep]
-    s = np.sqrt(lam)
-    M = (V * s).T
-    b = (V.T @ c) / s
-    return M, b, max(bb - float(b @ b), 0.0)
+    n = gram.shape[0]
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros(0), float(bb)
+    scale = float(np.max(np.diagonal(gram), initial=0.0))
+    if scale <= 0.0:
+        return np.zeros((0, n)), np.zeros(0), float(bb)
+    U, piv, rank, info = dpstrf(gram, tol=RANK_FLOOR * scale, lower=0)
+    if info < 0:
+        raise ValueError(f"pivoted Cholesky of the cubature Gram failed (LAPACK info {info})")
+    piv = piv[:n] - 1
+    R = np.triu(U[:rank])  # (rank, n): G[piv][:, piv] = R^T R to the floor
+    M = np.empty_like(R)
+    M[:, piv] = R
+    b = solve_triangular(R[:, :rank], c[piv[:rank]], trans="T", lower=False)
+    return M, b, max(float(bb) - float(b @ b), 0.0)
 
 
 def _inner(x, active, qr: _ActiveQR):

@@ -15,8 +15,8 @@ from fullfe.model import build_model
 from fullfe.profiles import get_profile
 from fullfe.quasistatic import solve_quasistatic
 from rom import operator as opr
-from rom.cubature import all_points, cubature_weights, fit_system, point_forces
-from rom.nnls import _ActiveQR, greedy_nnls
+from rom.cubature import STATE_FLOOR, all_points, cubature_weights, fit_system, point_forces
+from rom.nnls import _ActiveQR, _factor, greedy_nnls
 from rom.reductor import GalerkinReductor, point_sizes
 from rom.snapshots import fe_snapshots
 
@@ -186,3 +186,33 @@ def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cf
         assert err <= 1e-3, (a, err)  # the fit's tolerance is per (state, block): 1e-4
     gram, rhs, bb = fit_system(fom, phi, forces)
     assert gram.shape == (4 * fom.mesh.t.shape[1],) * 2 and bb > 0
+    # the normal equations as defined, from the columns held whole (s, 3, r, points)
+    C = np.concatenate([np.einsum("sbpj,pjr->sbrp", f.astype(float), phi[dofs[e]])
+                        for (_, _, e, _), f in zip(all_points(fom), forces[0], strict=True)],
+                       axis=-1)
+    target = C.sum(axis=-1)
+    norms = np.linalg.norm(target, axis=-1)
+    norms = np.maximum(norms, STATE_FLOOR * norms.max(axis=0))
+    used = norms > 0  # a block that is zero along the whole history has no rows
+    G = (C[used] / norms[used][:, None, None]).reshape(-1, C.shape[-1])
+    t = (target[used] / norms[used][:, None]).ravel()
+    ref = G.T @ G
+    np.testing.assert_allclose(np.triu(gram), np.triu(ref), atol=1e-6 * np.abs(ref).max())
+    np.testing.assert_allclose(rhs, G.T @ t, atol=1e-6 * np.abs(G.T @ t).max())
+    assert bb == pytest.approx(t @ t, rel=1e-6)
+
+
+def test_the_gram_factor_of_a_rank_deficient_gram():
+    """The NNLS's short factor M of a Gram of rank 12 (of 40 columns): MᵀM is the Gram
+    (upper triangle given only), Mᵀb the right side, and the part of the target outside the
+    columns' span is the unconstrained least-squares residual."""
+    rng = np.random.default_rng(4)
+    A = rng.standard_normal((30, 12)) @ rng.standard_normal((12, 40))
+    t = rng.standard_normal(30)
+    gram, c, bb = _normal(A, t)
+    M, b, outside = _factor(np.triu(gram), c, bb)
+    assert M.shape == (12, 40)
+    np.testing.assert_allclose(M.T @ M, gram, atol=1e-10 * np.abs(gram).max())
+    np.testing.assert_allclose(M.T @ b, c, atol=1e-9 * np.abs(c).max())
+    x = np.linalg.lstsq(A, t, rcond=None)[0]
+    assert outside == pytest.approx(float(np.sum((A @ x - t) ** 2)), rel=1e-8)
