@@ -120,12 +120,14 @@ def point_forces(fom, snapshot, stride: int) -> list[np.ndarray]:
     return [np.asarray(x[keep], dtype=np.float32) for x in f]
 
 
-MAX_STATES = 240
+MAX_STATES = 480
 """The fit uses at most this many training states in all (each history's evenly thinned):
 the Gram's cost grows with them, its accuracy hardly (the states of a history are close).
-Measured on three leave-one-out folds of the default model (``NL10_A1.0``, ``NL5_A0.7``,
-``L_A0.1`` held out): RoI pressure error 0.42, 0.14, 0.07 % at 480 states, 0.36, 0.26,
-0.05 % at 240, with 352-364 and 348-354 points; the fit's Gram costs half."""
+240 was tried (the Gram at half the cost, 517 s for the main job instead of about 560 s):
+three leave-one-out folds were as accurate (RoI pressure 0.36, 0.26, 0.05 % against 0.42,
+0.14, 0.07 %), but the greedy then picked other what-if histories, and the error model
+calibrated on them flagged 10 of the 40 validation histories that were within their targets
+(its strain bounds 2-16 % for true errors of 0.04 %): kept at 480."""
 
 
 STATE_FLOOR = 1e-2

@@ -57,6 +57,11 @@ FAMILY_VALIDATION = (
     "risefall:A0=1.0,peak=0.25", "pulses:A0=0.5,n=3", "pulses:A0=0.25,n=5,duty=0.4")
 """The named families' validation histories (other parameter values than the candidates)."""
 BUCKET = 32
+FIRST_HEADROOM = 1.5
+"""The first screening pads its point sets to this multiple of its own, so that the next
+iterations' (which the histories it adds make larger) share its compilation: measured on the
+default model, the point sets grew 253 -> 353 -> 376 and 255 -> 360 -> 361 over three
+screenings (a compilation there is about 24 s, the first screening's 48 solves about 8 s)."""
 """The iterations' point sets are padded to a multiple of this: they share compilations."""
 CANDIDATE_SEEDS = 1000  # random-family seeds of the candidates start here
 VALIDATION_SEEDS = 1  # ... and of the validation set here (1, 2, ...)
@@ -192,8 +197,13 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
 def _screen(reductor, pool: list[str], label: str, state: GreedyState
             ) -> tuple[dict, dict]:
     """Every candidate of ``pool`` solved by ``reductor``'s model, padded to at least the
-    point sets screened before (one compilation while they fit): ``(solutions, scores)``."""
-    model = reductor.reduce(bucket=BUCKET, at_least=state.sizes)
+    point sets screened before (one compilation while they fit; the first screening to
+    :data:`FIRST_HEADROOM` times its own): ``(solutions, scores)``."""
+    at_least = state.sizes
+    if at_least is None:  # the first screening: room for the next iterations' point sets
+        own = point_sizes(reductor.reduce(bucket=BUCKET).op)
+        at_least = tuple(tuple(int(np.ceil(FIRST_HEADROOM * n)) for n in part) for part in own)
+    model = reductor.reduce(bucket=BUCKET, at_least=at_least)
     state.sizes = point_sizes(model.op)
     log.info(f"{label}: {reductor.n_points} cubature points (padded to "
              f"{sum(state.sizes[0])})")
