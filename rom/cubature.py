@@ -123,8 +123,8 @@ def point_forces(fom, snapshot, stride: int) -> list[np.ndarray]:
 MAX_STATES = 480
 """The fit uses at most this many training states in all (each history's evenly thinned):
 the Gram's cost grows with them, its accuracy hardly (the states of a history are close).
-240 was tried (the Gram at half the cost, 517 s for the main job instead of about 560 s):
-three leave-one-out folds were as accurate (RoI pressure 0.36, 0.26, 0.05 % against 0.42,
+240 was tried (the Gram at half the cost, about 2 s less per fit of a fold): three
+leave-one-out folds were as accurate (RoI pressure 0.36, 0.26, 0.05 % against 0.42,
 0.14, 0.07 %), but the greedy then picked other what-if histories, and the error model
 calibrated on them flagged 10 of the 40 validation histories that were within their targets
 (its strain bounds 2-16 % for true errors of 0.04 %): kept at 480."""

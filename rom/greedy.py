@@ -57,12 +57,14 @@ FAMILY_VALIDATION = (
     "risefall:A0=1.0,peak=0.25", "pulses:A0=0.5,n=3", "pulses:A0=0.25,n=5,duty=0.4")
 """The named families' validation histories (other parameter values than the candidates)."""
 BUCKET = 32
-FIRST_HEADROOM = 1.5
-"""The first screening pads its point sets to this multiple of its own, so that the next
-iterations' (which the histories it adds make larger) share its compilation: measured on the
-default model, the point sets grew 253 -> 353 -> 376 and 255 -> 360 -> 361 over three
-screenings (a compilation there is about 24 s, the first screening's 48 solves about 8 s)."""
 """The iterations' point sets are padded to a multiple of this: they share compilations."""
+FIRST_HEADROOM = 1.75
+"""The first screening pads its point sets to this multiple of its own, so that the next
+iterations' (which the histories it adds make larger) share its compilation (about 24 s
+each; the first screening's 48 solves take about 8 s). Measured on the default model, per
+group (belly, tendon), bucketed, from the first screening to the second: Newton's sets
+(160, 128) -> (224, 160), the indicator's (160, 160) -> (256, 192), its belly set 1.6
+times its first."""
 CANDIDATE_SEEDS = 1000  # random-family seeds of the candidates start here
 VALIDATION_SEEDS = 1  # ... and of the validation set here (1, 2, ...)
 
@@ -205,8 +207,8 @@ def _screen(reductor, pool: list[str], label: str, state: GreedyState
         at_least = tuple(tuple(int(np.ceil(FIRST_HEADROOM * n)) for n in part) for part in own)
     model = reductor.reduce(bucket=BUCKET, at_least=at_least)
     state.sizes = point_sizes(model.op)
-    log.info(f"{label}: {reductor.n_points} cubature points (padded to "
-             f"{sum(state.sizes[0])})")
+    log.info(f"{label}: {reductor.n_points} cubature points (per group padded to "
+             f"{state.sizes[0]}; the indicator's {state.sizes[1]})")
     with Progress(len(pool), label) as bar:
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))
