@@ -58,13 +58,13 @@ FAMILY_VALIDATION = (
 """The named families' validation histories (other parameter values than the candidates)."""
 BUCKET = 32
 """The iterations' point sets are padded to a multiple of this: they share compilations."""
-FIRST_HEADROOM = 1.75
-"""The first screening pads its point sets to this multiple of its own, so that the next
-iterations' (which the histories it adds make larger) share its compilation (about 24 s
-each; the first screening's 48 solves take about 8 s). Measured on the default model, per
-group (belly, tendon), bucketed, from the first screening to the second: Newton's sets
-(160, 128) -> (224, 160), the indicator's (160, 160) -> (256, 192), its belly set 1.6
-times its first."""
+HEADROOM = 1.25
+"""A screening that compiles anyway (the first, or a basis of another size: with six
+histories the POD keeps 39 modes, with eight the full 50) pads its point sets to this
+multiple of its own, so that the next iterations' (which the histories they add make larger)
+share its compilation (about 24 s). Measured on the default model, per group (belly,
+tendon), bucketed, from the second screening to the third: Newton's sets (224, 160) ->
+(224, 192), the indicator's (256, 192) -> (256, 192)."""
 CANDIDATE_SEEDS = 1000  # random-family seeds of the candidates start here
 VALIDATION_SEEDS = 1  # ... and of the validation set here (1, 2, ...)
 
@@ -92,6 +92,7 @@ class GreedyState:
     names: list[str] = field(default_factory=list)
     log: list[dict] = field(default_factory=list)
     sizes: tuple | None = None  # the point-set sizes screened last (shared compilations)
+    modes: int | None = None  # ... and the number of modes
 
 
 def group_errors(approx, ref) -> np.ndarray:
@@ -199,14 +200,14 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
 def _screen(reductor, pool: list[str], label: str, state: GreedyState
             ) -> tuple[dict, dict]:
     """Every candidate of ``pool`` solved by ``reductor``'s model, padded to at least the
-    point sets screened before (one compilation while they fit; the first screening to
-    :data:`FIRST_HEADROOM` times its own): ``(solutions, scores)``."""
+    point sets screened before with as many modes (one compilation while they fit), else to
+    :data:`HEADROOM` times its own: ``(solutions, scores)``."""
     at_least = state.sizes
-    if at_least is None:  # the first screening: room for the next iterations' point sets
+    if at_least is None or state.modes != reductor.basis.shape[1]:  # compiles: make room
         own = point_sizes(reductor.reduce(bucket=BUCKET).op)
-        at_least = tuple(tuple(int(np.ceil(FIRST_HEADROOM * n)) for n in part) for part in own)
+        at_least = tuple(tuple(int(np.ceil(HEADROOM * n)) for n in part) for part in own)
     model = reductor.reduce(bucket=BUCKET, at_least=at_least)
-    state.sizes = point_sizes(model.op)
+    state.sizes, state.modes = point_sizes(model.op), model.n_modes
     log.info(f"{label}: {reductor.n_points} cubature points (per group padded to "
              f"{state.sizes[0]}; the indicator's {state.sizes[1]})")
     with Progress(len(pool), label) as bar:
