@@ -197,16 +197,22 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     return added
 
 
+def screen_sizes(reductor, state: GreedyState) -> tuple:
+    """The point-set sizes a screening by ``reductor`` pads to (``at_least``): those screened
+    before when its basis has as many modes (they share a compilation while it fits), else
+    (a compilation anyway) :data:`HEADROOM` times its own."""
+    if state.sizes is not None and state.modes == reductor.basis.shape[1]:
+        return state.sizes
+    own = point_sizes(reductor.operator(0.0, bucket=BUCKET))
+    return tuple(tuple(int(np.ceil(HEADROOM * n)) for n in part) for part in own)
+
+
 def _screen(reductor, pool: list[str], label: str, state: GreedyState
             ) -> tuple[dict, dict]:
     """Every candidate of ``pool`` solved by ``reductor``'s model, padded to at least the
     point sets screened before with as many modes (one compilation while they fit), else to
     :data:`HEADROOM` times its own: ``(solutions, scores)``."""
-    at_least = state.sizes
-    if at_least is None or state.modes != reductor.basis.shape[1]:  # compiles: make room
-        own = point_sizes(reductor.reduce(bucket=BUCKET).op)
-        at_least = tuple(tuple(int(np.ceil(HEADROOM * n)) for n in part) for part in own)
-    model = reductor.reduce(bucket=BUCKET, at_least=at_least)
+    model = reductor.reduce(bucket=BUCKET, at_least=screen_sizes(reductor, state))
     state.sizes, state.modes = point_sizes(model.op), model.n_modes
     log.info(f"{label}: {reductor.n_points} cubature points (per group padded to "
              f"{state.sizes[0]}; the indicator's {state.sizes[1]})")

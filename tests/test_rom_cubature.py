@@ -16,6 +16,7 @@ from fullfe.profiles import get_profile
 from fullfe.quasistatic import solve_quasistatic
 from rom import operator as opr
 from rom.cubature import STATE_FLOOR, all_points, cubature_weights, fit_system, point_forces
+from rom.greedy import BUCKET, HEADROOM, GreedyState, screen_sizes
 from rom.nnls import _ActiveQR, _factor, greedy_nnls
 from rom.reductor import GalerkinReductor, point_sizes
 from rom.snapshots import fe_snapshots
@@ -92,6 +93,26 @@ def test_padding_to_an_earlier_models_sizes_adds_only_weightless_points(stepped)
         frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, states, strict=True))
         R.append(np.asarray(opr.residual(op, q, frozen, 0.5)[0]))  # eager: no compilation
     np.testing.assert_allclose(R[1], R[0], rtol=1e-12, atol=1e-14 * np.abs(R[0]).max())
+
+
+def test_a_screening_pads_to_the_last_sizes_or_makes_room(stepped):
+    """The greedy's screenings share a compilation: with as many modes as the last one, a
+    screening pads to its sizes; with another basis size (a compilation anyway) it pads to
+    HEADROOM times its own, so that the next ones fit."""
+    fom = stepped[0]
+    rng = np.random.default_rng(5)
+    free = ~fom.problem.constrained()
+    basis = np.linalg.qr(rng.standard_normal((free.sum(), 4)))[0]
+    wdet = GalerkinReductor(fom, basis).wdet
+    red = GalerkinReductor(fom, basis, np.where(rng.random(wdet.shape) < 0.05, wdet, 0.0))
+    own = point_sizes(red.operator(0.0, bucket=BUCKET))[0]
+    state = GreedyState([])
+    first = screen_sizes(red, state)
+    assert all(n >= HEADROOM * k for n, k in zip(first[0], own, strict=True))
+    state.sizes, state.modes = ((99, 98), (0, 0)), 4
+    assert screen_sizes(red, state) == ((99, 98), (0, 0))  # as many modes: the last sizes
+    state.modes = 5
+    assert screen_sizes(red, state) == first  # another basis size: room again
 
 
 def test_the_four_points_of_an_element_are_the_element(stepped):
