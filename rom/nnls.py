@@ -11,12 +11,11 @@ column is added and dropped again) long before the tolerance. So the Gram is fir
 factorised, :math:`G^TG = M^TM` with :math:`M` short (as many rows as the Gram's numerical
 rank), by Cholesky with complete pivoting (LAPACK ``pstrf``), and the fit is made on the
 well-conditioned :math:`M` with least squares by a QR updated column by column:
-:math:`\|Mx - b\|^2 + (t^Tt - b^Tb) = \|Gx - t\|^2` for :math:`M^Tb = G^Tt`. The rows of
-:math:`M` span the integrand snapshots as the empirical cubature's orthogonal basis does
-(Hernández et al. 2017), which an eigendecomposition of the Gram gave before; any
+:math:`\|Mx - b\|^2 + (t^Tt - b^Tb) = \|Gx - t\|^2` for :math:`M^Tb = G^Tt`. Any
 :math:`M` with :math:`M^TM = G^TG` gives the same active-set iterates (the QR's :math:`R`
-of a set of columns is fixed by their Gram), and the pivoted Cholesky costs a tenth
-(measured on a fold's 3,072-point Gram: 0.2 s against 2.8 s).
+of a set of columns is fixed by their Gram); an eigendecomposition would give the empirical
+cubature's orthogonal basis of the integrand snapshots (Hernández et al. 2017) at ten times
+the cost (a fold's 3,072-point Gram: 2.8 s against 0.2 s).
 """
 
 from __future__ import annotations
