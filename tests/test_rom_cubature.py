@@ -67,15 +67,20 @@ def test_every_point_at_its_exact_weight_is_the_unreduced_projection(stepped):
     assert np.max(np.abs(R2 - R)) > 1e-6 * np.abs(R).max()  # the weights do enter
 
 
+def _sparse_reductor(fom, rng):
+    """A reductor of 4 random orthonormal modes with about 5 % of the points weighted."""
+    free = ~fom.problem.constrained()
+    basis = np.linalg.qr(rng.standard_normal((free.sum(), 4)))[0]
+    wdet = GalerkinReductor(fom, basis).wdet
+    return GalerkinReductor(fom, basis, np.where(rng.random(wdet.shape) < 0.05, wdet, 0.0))
+
+
 def test_padding_to_an_earlier_models_sizes_adds_only_weightless_points(stepped):
     """A model padded to at least the point sets of an earlier one (so that the two share a
     compilation) has those sizes and the same reduced residual."""
     fom, sol, states = stepped
     rng = np.random.default_rng(4)
-    free = ~fom.problem.constrained()
-    basis = np.linalg.qr(rng.standard_normal((free.sum(), 4)))[0]
-    wdet = GalerkinReductor(fom, basis).wdet
-    red = GalerkinReductor(fom, basis, np.where(rng.random(wdet.shape) < 0.05, wdet, 0.0))
+    red = _sparse_reductor(fom, rng)
     plain = red.operator(0.0, bucket=8)
     newton, _ = point_sizes(plain)
     assert all(n % 8 == 0 for n in newton)
@@ -99,12 +104,7 @@ def test_a_screening_pads_to_the_last_sizes_or_makes_room(stepped):
     """The greedy's screenings share a compilation: with as many modes as the last one, a
     screening pads to its sizes; with another basis size (a compilation anyway) it pads to
     HEADROOM times its own, so that the next ones fit."""
-    fom = stepped[0]
-    rng = np.random.default_rng(5)
-    free = ~fom.problem.constrained()
-    basis = np.linalg.qr(rng.standard_normal((free.sum(), 4)))[0]
-    wdet = GalerkinReductor(fom, basis).wdet
-    red = GalerkinReductor(fom, basis, np.where(rng.random(wdet.shape) < 0.05, wdet, 0.0))
+    red = _sparse_reductor(stepped[0], np.random.default_rng(5))
     own = point_sizes(red.operator(0.0, bucket=BUCKET))[0]
     state = GreedyState([])
     first = screen_sizes(red, state)
