@@ -13,15 +13,26 @@ Typical use::
     sol = rom.solve("NL10_A0.3")   # sol.history.force, sol.history["D_p"], ...
 """
 
-from .cubature import cubature_weights
-from .io import load_reductor, load_rom, save_reductor
-from .model import ReducedModel, ReducedSolution
-from .pod import pod
-from .reductor import GalerkinReductor
-from .settings import RomSettings
-from .snapshots import Snapshots, fe_snapshots, load_snapshots, snapshot_matrix
-from .train import fit
+from importlib import import_module
 
-__all__ = ["GalerkinReductor", "ReducedModel", "ReducedSolution", "RomSettings", "Snapshots",
-           "cubature_weights", "fe_snapshots", "fit", "load_reductor", "load_rom",
-           "load_snapshots", "pod", "save_reductor", "snapshot_matrix"]
+_WHERE = {"cubature_weights": "cubature", "load_reductor": "io", "load_rom": "io",
+          "save_reductor": "io", "ReducedModel": "model", "ReducedSolution": "model",
+          "pod": "pod", "GalerkinReductor": "reductor", "RomSettings": "settings",
+          "Snapshots": "snapshots", "fe_snapshots": "snapshots", "load_snapshots": "snapshots",
+          "snapshot_matrix": "snapshots", "fit": "train"}
+"""Where each public name lives: imported on first use (PEP 562), so that a query, which
+needs a few of them, does not import the training's (the cubature fit, diffrax)."""
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'rom' has no attribute {name!r}")
+    value = getattr(import_module(f".{_WHERE[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))

@@ -20,8 +20,6 @@ import numpy as np
 
 from fullfe.io import atomic_path
 
-from .dynamics import solve_history
-
 
 def _source_hash() -> str:
     import fullfe
@@ -69,6 +67,8 @@ def exported_solve(model):
             path.unlink(missing_ok=True)
             return exported_solve(model)
     else:
+        from .dynamics import solve_history  # diffrax: only to make the artifact
+
         times = jnp.asarray(model.times)
         fn = jax.jit(lambda a: solve_history(model.op, times, a, model.control))
         exp = export.export(fn)(jax.ShapeDtypeStruct(times.shape, times.dtype))

@@ -67,7 +67,7 @@ class Y(NamedTuple):
 class Carry(NamedTuple):
     """What a step carries to the next: the reduced coordinates now, the last two increments
     of the reduced coordinates, of the activation and of time (the predictor's data), the
-    activation now, and the last tangent."""
+    activation now, the last tangent, and whether the next step is the start."""
 
     q: jax.Array
     dq: jax.Array  # q_n - q_{n-1}
@@ -78,9 +78,11 @@ class Carry(NamedTuple):
     dt: jax.Array
     dt2: jax.Array
     K: jax.Array
+    first: jax.Array  # () True before the start (:func:`rest`): the next step is the start
 
     def advanced(self, q, a, h, K) -> Carry:
-        return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, K)
+        return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, K,
+                     jnp.zeros((), bool))
 
 
 def predict(c: Carry, h, a, ctl: NewtonControl):
@@ -136,7 +138,11 @@ class _Sub(NamedTuple):
 def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
     """From ``t0`` to ``t1`` with cut-back: on a failed Newton solve the (sub)step is halved,
     up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, force, fields,
-    evaluations, cutbacks, converged)``."""
+    evaluations, cutbacks, converged)``.
+
+    From :func:`rest` (``c.first``) the step is the start, to the activation at ``t1``: its
+    physical length is :data:`~fullfe.quasistatic.SLOW` whatever ``t1 - t0``, and it is not
+    cut back (a shorter start has no meaning)."""
     zeros = opr.outputs_like(op, st.roi, c.q)
     init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(False),
                 jnp.array(False))
@@ -147,19 +153,22 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
     def body(s: _Sub):
         h = jnp.minimum(s.h, t1 - s.t)
         a = activation(s.t + h)
-        guess = jnp.where(s.retry, s.carry.q, predict(s.carry, h, a, ctl))
-        q, K, parts, n, ok = newton.robust(op, guess, _frozen(op, s.states, h), a, ctl)
-        new_st, force, fields = accept(op, s.states, q, parts, h, a)
-        nc = s.carry.advanced(q, a, h, K)
+        first = s.carry.first
+        hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
+        guess = jnp.where(s.retry, s.carry.q, predict(s.carry, hp, a, ctl))
+        q, K, parts, n, ok = newton.robust(op, guess, _frozen(op, s.states, hp), a, ctl)
+        new_st, force, fields = accept(op, s.states, q, parts, hp, a)
+        nc = s.carry.advanced(q, a, hp, K)
         pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
         # as the full model: a failure from the extrapolated guess is retried once from the
-        # last state, then the step is halved
-        halve = ~ok & s.retry
+        # last state, then the step is halved (the start, from rest, is neither)
+        halve = ~ok & (s.retry | first)
         cuts = jnp.where(halve, s.cuts + 1, s.cuts)
         return _Sub(jnp.where(ok, s.t + h, s.t), jnp.where(halve, 0.5 * h, s.h),
                     pick(nc, s.carry), pick(new_st, s.states),
                     jnp.where(ok, force, s.force), pick(fields, s.fields),
-                    s.evaluations + n, cuts, ~ok & ~s.retry, halve & (cuts > ctl.max_cutbacks))
+                    s.evaluations + n, cuts, ~ok & ~s.retry & ~first,
+                    halve & ((cuts > ctl.max_cutbacks) | first))
 
     out = jax.lax.while_loop(cond, newton.guarded(cond, body), init)
     return (out.carry, out.states, out.force, out.fields, out.evaluations, out.cuts,
@@ -175,21 +184,29 @@ def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl)
     return (c.advanced(q, a, h, K), new_st, force, fields, n, jnp.array(0), ok)
 
 
-def start(op, a0, ctl: NewtonControl):
-    """The first instant: an infinitely slow step (:data:`~fullfe.quasistatic.SLOW`: Prony
-    gains and fibre rate vanish) from the history-free state at ``q = 0``, then the states
-    re-initialised history-free at the solution, as the full model starts."""
+def rest(op, a0) -> tuple[Carry, States]:
+    """Before the first instant: ``q = 0``, the states history-free there, and the carry of
+    a step that is the start (``first``), at the activation ``a0``."""
     q0 = jnp.zeros(op.n_modes)
-    st = States(*opr.all_init_states(op, q0))
-    frozen = _frozen(op, st, SLOW)
-    q, K, parts, n, ok = newton.robust(op, q0, frozen, a0, ctl)
-    st0 = States(*opr.all_init_states(op, q))
-    force, fstates, rstates, fields = opr.outputs(op, q, st0.force, st0.roi, SLOW, a0)
-    ind, istates = opr.indicator_residual(op, q, st0.indicator, SLOW, a0)
-    zero, slow = jnp.zeros((), q.dtype), jnp.asarray(SLOW, q.dtype)
-    carry = Carry(q, jnp.zeros_like(q), jnp.zeros_like(q), jnp.asarray(a0, q.dtype), zero,
-                  zero, slow, slow, K)
-    return carry, States(st0.newton, fstates, rstates, istates), force, (fields, ind), n, ok
+    zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
+    carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
+                  jnp.zeros((q0.size, q0.size), q0.dtype), jnp.ones((), bool))
+    return carry, States(*opr.all_init_states(op, q0))
+
+
+def start(op, a0, ctl: NewtonControl):
+    r"""The first instant: from :func:`rest`, an infinitely slow step
+    (:data:`~fullfe.quasistatic.SLOW`: the Prony gains and the fibre rate vanish), as the
+    full model starts; :func:`robust_step` from rest, returning what it returns.
+
+    The full model then re-initialises the states history-free at the solution; the states
+    that the slow step leaves are those (the Prony terms :math:`\tau/\text{SLOW}` of the
+    stress change, about 1e-30 of it, the lagged stretch its stretch to round-off), so the
+    start is one more step of the same loop: :func:`solve_history` makes it the first step of
+    its diffrax loop, which compiles one Newton instead of two."""
+    carry, st = rest(op, a0)
+    t0, t1 = jnp.asarray(-1.0, carry.q.dtype), jnp.asarray(0.0, carry.q.dtype)
+    return robust_step(op, carry, st, t0, t1, lambda t: a0, ctl)
 
 
 def _y(st: States, c: Carry, force, out, n, cuts, ok) -> Y:
@@ -236,7 +253,7 @@ class QuasiStaticSolver(diffrax.AbstractSolver):
     ``fixed``: the batched form (:func:`fixed_step`), else :func:`robust_step`."""
 
     op: opr.CubatureOperator
-    carry: Carry  # the first step's (from :func:`start`)
+    carry: Carry  # the first step's (from :func:`rest`)
     ctl: NewtonControl = eqx.field(static=True)
     fixed: bool = eqx.field(static=True, default=False)
 
@@ -274,27 +291,30 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
     ``fields`` (the RoI points' (F-bar, S, S_vol)), ``iterations``, ``cutbacks`` and
     ``converged`` (False from a failed step on).
 
-    ``fixed``: every step with a fixed number of Newton evaluations, except the first
-    :data:`FIXED_AFTER`, whose predictor has too little history (the first leaves the rest
-    state), which take the robust form."""
+    The loop starts at :func:`rest`, one step before ``times[0]`` (not saved): its first step
+    is the start (:func:`start`). ``fixed``: every step with a fixed number of Newton
+    evaluations, except the start and the first :data:`FIXED_AFTER`, whose predictor has too
+    little history (the first leaves the rest state), which take the robust form."""
     interp = diffrax.LinearInterpolation(times, activation)
-    carry, st, force, fields, n, ok = start(op, activation[0], ctl)
-    first = [_saved(0, _y(st, carry, force, fields, n, 0, ok), None)]
-    k0 = FIXED_AFTER if fixed else 0
-    for k in range(k0):  # the first steps (too little history to predict from): robust
-        carry, st, force, fields, n, cuts, ok_k = robust_step(op, carry, st, times[k],
-                                                              times[k + 1], interp.evaluate, ctl)
+    carry, st = rest(op, activation[0])
+    grid = jnp.concatenate([(2 * times[0] - times[1])[None], times])  # rest, then times
+    k0 = FIXED_AFTER + 1 if fixed else 0  # robust steps before the loop (grid[k0] its start)
+    ok, first = jnp.array(True), []
+    for k in range(k0):
+        carry, st, force, out, n, cuts, ok_k = robust_step(op, carry, st, grid[k], grid[k + 1],
+                                                           interp.evaluate, ctl)
         ok = ok & ok_k
-        first.append(_saved(0, _y(st, carry, force, fields, n, cuts, ok), None))
-    y0 = _y(st, carry, force, fields, n, 0, ok)
+        first.append(_saved(0, _y(st, carry, force, out, n, cuts, ok), None))
+    force, out = opr.outputs_like(op, st.roi, carry.q)
+    y0 = _y(st, carry, force, out, 0, 0, ok)  # not saved: at rest, or first[-1] saved instead
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, args: rates(op, y)), QuasiStaticSolver(op, carry, ctl, fixed),
-        t0=times[k0], t1=times[-1], dt0=None, y0=y0, args=interp,
-        saveat=diffrax.SaveAt(ts=times[k0:], fn=_saved),
-        stepsize_controller=diffrax.StepTo(ts=times[k0:]),
-        max_steps=times.shape[0] - 1, adjoint=diffrax.ForwardMode(), throw=False)
+        t0=grid[k0], t1=times[-1], dt0=None, y0=y0, args=interp,
+        saveat=diffrax.SaveAt(ts=grid[max(k0, 1):], fn=_saved),
+        stepsize_controller=diffrax.StepTo(ts=grid[k0:]),
+        max_steps=grid.shape[0] - 1 - k0, adjoint=diffrax.ForwardMode(), throw=False)
     ys = sol.ys  # after a failed step diffrax stops: the rest is inf, so not converged
-    if k0:
+    if fixed:
         ys = jax.tree.map(lambda *a: jnp.concatenate([jnp.stack(a[:-1]), a[-1][1:]]),
                           *first, ys)
     ys["converged"] = jnp.cumprod(ys["converged"] == 1.0).astype(bool)

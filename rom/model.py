@@ -16,7 +16,6 @@ from fullfe.history import QUANTITIES, History, roi_column
 from fullfe.outputs import point_quantities
 from fullfe.profiles import get_profile
 
-from .dynamics import solve, solve_vmap
 from .indicator import features, vector
 from .newton import NewtonControl
 from .operator import CubatureOperator
@@ -77,6 +76,8 @@ class ReducedModel:
     def solve(self, mu) -> ReducedSolution:
         """The outputs of one profile ``mu`` (a name, spec, :class:`Profile`, callable or
         activation values on the model's time grid)."""
+        from .dynamics import solve  # diffrax: imported by a solve, not by a query's load
+
         a = activation_history(mu, self.times)
         t0 = time.perf_counter()
         out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control)
@@ -115,6 +116,8 @@ class ReducedModel:
         A = np.stack([activation_history(m, self.times) for m in mus])
         if not vectorize:
             return self._threaded(A, workers, done)
+        from .dynamics import solve_vmap
+
         t0 = time.perf_counter()
         out = jax.tree.map(np.asarray, solve_vmap(self.op, jnp.asarray(self.times),
                                                   jnp.asarray(A), self.control))

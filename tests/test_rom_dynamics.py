@@ -6,8 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from fullfe.materials.laws import Muscle
 from fullfe.model import build_model
 from rom import dynamics as dyn
+from rom import operator as opr
 from rom.dynamics import Y, rates
 from rom.newton import NewtonControl
 from rom.reductor import GalerkinReductor
@@ -42,6 +44,31 @@ def test_lag_error_is_first_order_in_eps(full_rank):
     errs = [rel(red.reduce(rate_lag=eps).solve(PROFILE).history.force, fe.history.force)
             for eps in (1e-2, 1e-3)]
     assert 8 < errs[0] / errs[1] < 12.5, errs  # order 0.9 to 1.1 (measured ratio 9.4)
+
+
+def test_the_start_is_the_first_step_and_leaves_the_history_free_state(full_rank):
+    """The start is a step of the solve's own loop: an infinitely slow step from rest. The
+    states it leaves are the history-free ones at its solution (what the full model sets
+    after its start): the Prony terms vanish and the lagged stretch is the stretch."""
+    _, _, red = full_rank
+    model = red.reduce()
+    op, ctl, a0 = model.op, model.control, 0.02  # from rest: 0.05 is too far (as before)
+    c, st, force, _, n, cuts, ok = jax.jit(dyn.start, static_argnames="ctl")(op, a0, ctl)
+    assert bool(ok) and int(cuts) == 0 and int(n) >= 2
+    assert not bool(c.first) and float(jnp.linalg.norm(c.q)) > 0
+    belly = [i for i, m in enumerate(op.materials) if isinstance(m, Muscle)]
+    assert len(belly) == 1
+    free = opr.all_init_states(op, c.q)[0][belly[0]]  # at the belly's Newton points
+    got = st.newton[belly[0]]
+    scale = float(jnp.max(jnp.abs(free.S_dev)))
+    assert scale > 0
+    np.testing.assert_allclose(got.S_dev, free.S_dev, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(got.lam, free.lam, rtol=1e-14, atol=0)
+    assert float(jnp.max(jnp.abs(got.H))) < 1e-20 * scale
+    sol = model.solve(np.full(model.times.shape, a0))  # the loop's first saved instant
+    np.testing.assert_allclose(sol.q[0], c.q, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(sol.history.force[0], force, rtol=1e-12)
+    assert sol.iterations[0] == n
 
 
 @pytest.mark.slow  # 40-60 s from a cold compilation cache (CI's 8-minute budget)
