@@ -5,7 +5,8 @@ one profile (serial, this process); the reduced model's online time for the same
 (after compilation); its slowest history of the validation set; a batch of random histories
 of the what-if family (``random:seed=N``) in one call, and how many converged; the first
 call in a new process (start-up, loading the compiled program, the solve); a warm
-``pennate query`` (a new process). It prints the table with the ratios and the targets.
+``pennate query`` (a new process). It prints the table with the ratios and the targets,
+then where a step's time goes and the floor that puts under a profile (:mod:`rom.costs`).
 With ``validate``, also the trust on the validation set (:mod:`rom.validate`).
 """
 
@@ -22,6 +23,7 @@ import numpy as np
 from fullfe.model import MuscleModel
 from fullfe.profiles import get_profile
 
+from .costs import print_costs, step_costs
 from .evaluate import TIMED_PROFILE
 from .greedy import validation_specs
 from .io import load_reductor
@@ -90,6 +92,8 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
     res.update(_batch(model, batch, fe_s, table))
     if cli:
         res.update(_processes(path, out, fe_s, table))
+    res["costs"] = step_costs(model, name)
+    print_costs(res["costs"], fe_s, rom_s)
     if validate:
         from .validate import validate as run_validation
 

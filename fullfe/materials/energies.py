@@ -45,5 +45,12 @@ def matrix_vol(J, bulk):
 
 def pk2(energy, c, N):
     r"""Voigt PK2 stress :math:`S = 2\,\partial W/\partial C` of ``energy(I1bar, I2bar, I4bar, J)``
-    at Voigt ``c``; ``N`` is the fibre direction used by :math:`\bar I_4`."""
-    return VOIGT_SCALE * jax.grad(lambda v: energy(*invariants(v, N)))(c)
+    at Voigt ``c`` (6,); ``N`` is the fibre direction used by :math:`\bar I_4`.
+
+    The gradient is taken with respect to the six components as separate scalars: that of
+    the vector itself transposes each of the invariants' indexings into a zero-padded
+    vector, and a compiled reduced solve held 588 such small operations (more than half its
+    instructions; measured in README, Speed)."""
+    v = tuple(c[i] for i in range(6))
+    dW = jax.grad(lambda *x: energy(*invariants(x, N)), argnums=tuple(range(6)))(*v)
+    return VOIGT_SCALE * jnp.stack(dW)

@@ -55,7 +55,9 @@ def invariants(c, N):
         \bar I_2 = J^{-4/3}\,\tfrac12[(\mathrm{tr}\,C)^2 - \mathrm{tr}\,C^2],\quad
         \bar I_4 = J^{-2/3}\, N\cdot C N
 
-    Returns ``(I1bar, I2bar, I4bar, J)``.
+    ``c``: Voigt (6,), or its six components as a sequence of scalars (what
+    :func:`~fullfe.materials.energies.pk2` differentiates). Returns ``(I1bar, I2bar, I4bar,
+    J)``.
     """
     i1 = c[0] + c[1] + c[2]
     trc2 = c[0] ** 2 + c[1] ** 2 + c[2] ** 2 + 2.0 * (c[3] ** 2 + c[4] ** 2 + c[5] ** 2)
