@@ -34,6 +34,15 @@ def quad_geometry(mesh: MeshQuad):
     return np.transpose(grads, (2, 3, 0, 1)), np.asarray(basis.dx)
 
 
+def centre_gradients(mesh: MeshQuad) -> np.ndarray:
+    """Shape-function gradients (n_elem, 4, 2) at each element's centre (where J is the
+    element's mean dilatation, :mod:`rom.pointwise`)."""
+    basis = CellBasis(mesh, ElementQuad1(), quadrature=(np.array([[0.5], [0.5]]),
+                                                         np.array([1.0])))
+    grads = np.stack([basis.basis[a][0].grad[:, :, 0] for a in range(4)])  # (4, 2, n_elem)
+    return np.transpose(grads, (2, 0, 1))
+
+
 def element_dofs(mesh: MeshQuad) -> np.ndarray:
     """(n_elem, 8) global dofs, ordered node-major (x, y of node 0, then node 1, ...)."""
     t = mesh.t.T

@@ -10,12 +10,12 @@ floating-point operations and bytes accessed:
 - the error indicator's residual at its own points, with its states;
 - the outputs: the force and RoI points' stress updates.
 
-With the solve's Newton evaluations they bound its cost from below. Every evaluation costs
-at least a residual, and a step's first one has the tangent (:func:`rom.newton.robust`);
-every attempted (sub)step updates the indicator and the outputs once. And whatever the Newton
-variant, a step needs at least one residual: so ``steps`` times (residual + indicator +
-outputs) is a floor under one profile at this cubature, which no change of the Newton
-iteration can go below.
+With the solve's Newton evaluations, and of them those with a tangent, they give what the
+pieces cost in the solve; every attempted (sub)step updates the indicator and the outputs
+once. The rest of the solve's wall time is outside the pieces: the step loop, the predictor,
+the state updates, the control flow. And whatever the Newton variant, a step needs at least
+one residual: so ``steps`` times (residual + indicator + outputs) is a floor under one
+profile at this cubature, which no change of the Newton iteration can go below.
 """
 
 from __future__ import annotations
@@ -50,8 +50,9 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
     """The pieces of a step of ``model`` (a :class:`~rom.model.ReducedModel`) on ``profile``
     and the solve's evaluations. Returns ``pieces`` (name -> ``points``, ``ms``, ``mflop``,
     ``mb``), ``steps`` (attempted (sub)steps, at least: the grid's plus one per halving),
-    ``evaluations``, ``pieces_ms`` (the least the pieces cost in this solve) and ``floor_ms``
-    (one residual per step, with the indicator and the outputs)."""
+    ``evaluations``, ``tangents`` (the evaluations with a tangent), ``pieces_ms`` (what the
+    pieces cost in this solve) and ``floor_ms`` (one residual per step, with the indicator
+    and the outputs)."""
     op = model.op
     a_hist = activation_history(profile, model.times)
     sol = model.solve(a_hist)
@@ -74,12 +75,12 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
               for name, (n, f) in calls.items()}
     ms = {name: p["ms"] for name, p in pieces.items()}
     steps = int(model.times.size + np.sum(sol.cutbacks))
-    evaluations = int(np.sum(sol.iterations))
+    evaluations, tangents = int(np.sum(sol.iterations)), int(np.sum(sol.tangents))
     once = ms["indicator residual"] + ms["outputs (force and RoI points)"]
     return {"profile": str(profile), "pieces": pieces, "steps": steps,
-            "evaluations": evaluations,
-            "pieces_ms": steps * (ms["residual and tangent"] + once)
-            + (evaluations - steps) * ms["residual"],
+            "evaluations": evaluations, "tangents": tangents,
+            "pieces_ms": tangents * ms["residual and tangent"]
+            + (evaluations - tangents) * ms["residual"] + steps * once,
             "floor_ms": steps * (ms["residual"] + once)}
 
 
@@ -92,9 +93,13 @@ def print_costs(c: dict, fe_s: float, solve_s: float) -> None:
     for name, p in c["pieces"].items():
         print(f"{name:<34} {p['points']:>7} {p['ms']:>8.3f} {p['mflop']:>8.2f} "
               f"{p['mb']:>8.2f} {p['mflop'] / p['ms']:>8.2f}")
-    print(f"the solve: {c['evaluations']} Newton evaluations in at least {c['steps']} steps "
-          f"({c['evaluations'] / c['steps']:.2f} per step), {1e3 * solve_s:.0f} ms; the pieces "
-          f"at least {c['pieces_ms']:.0f} ms of it")
+    n = c["steps"]
+    outside = 1e3 * solve_s - c["pieces_ms"]
+    print(f"the solve: {c['evaluations']} Newton evaluations, {c['tangents']} of them with a "
+          f"tangent, in at least {n} steps ({c['evaluations'] / n:.2f} evaluations and "
+          f"{c['tangents'] / n:.2f} tangents per step), {1e3 * solve_s:.0f} ms; the pieces "
+          f"{c['pieces_ms']:.0f} ms of it, outside them {outside:.0f} ms "
+          f"({100 * outside / (1e3 * solve_s):.0f} %)")
     print(f"floor at these points (one residual per step, the indicator, the outputs): "
           f"{c['floor_ms']:.0f} ms, at most {1e3 * fe_s / c['floor_ms']:.0f}x the FE's "
           f"{fe_s:.2f} s", flush=True)

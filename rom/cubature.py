@@ -33,6 +33,7 @@ NNLS of :mod:`rom.nnls`.
 from __future__ import annotations
 
 import logging
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -41,7 +42,8 @@ import numpy as np
 from scipy.linalg.blas import dsyrk
 
 from fullfe.assembly import element_dofs, quad_geometry
-from fullfe.element_point import point_residual
+from fullfe.element_point import point_kinematics, point_residual
+from fullfe.materials.kinematics import plane_strain_c
 from fullfe.materials.laws import Muscle
 from fullfe.progress import Progress
 from fullfe.quasistatic import SLOW
@@ -61,17 +63,37 @@ def without_fibre(material):
     return eqx.tree_at(lambda m: m.fibre, material, material.fibre._replace(sigma_max=0.0))
 
 
+class ElementPoints(NamedTuple):
+    """Gauss points with their elements' data, evaluated with the full model's element code
+    (the training forces are computed in the elements' dofs, before any basis exists)."""
+
+    dNdX: jax.Array  # (P, 4, 4, 2): the element's shape-function gradients
+    wdet: jax.Array  # (P, 4): the element's quadrature weights (F-bar mean dilatation)
+    sel: jax.Array  # (P, 4): one-hot, which of the element's points this is
+    weight: jax.Array  # (P,): the point's exact weight
+
+
+_ALONG = (None, 0, 0, 0, 0, 0, 0, None)  # vmap over points: material and activation shared
+
+
+def _point_c(pts: ElementPoints, u_e):
+    """The plane-strain Voigt C-bar (P, 6) at the points, given their elements' nodal
+    displacements ``u_e`` (P, 4, 2)."""
+    c3 = jax.vmap(lambda u, d, w, s: point_kinematics(u, d, w, s)[0])(
+        u_e, pts.dNdX, pts.wdet, pts.sel)
+    return jax.vmap(plane_strain_c)(c3)
+
+
 def all_points(fom):
-    """Every Gauss point of every group, as ``(group, Points)`` with a zero basis (the forces
-    are computed before any basis exists) and the exact weights; and, per group, the points'
-    (element, local point)."""
+    """Every Gauss point of every group, as ``(group, ElementPoints)`` with the exact
+    weights; and, per group, the points' (element, local point)."""
     dNdX, wdet = quad_geometry(fom.mesh)
     out = []
     for g in fom.problem.groups():
         e = np.repeat(g.elements, 4)
         q = np.tile(np.arange(4), g.elements.size)
-        pts = opr.Points(jnp.zeros((e.size, 8, 1)), jnp.asarray(dNdX[e]), jnp.asarray(wdet[e]),
-                         jnp.asarray(np.eye(4)[q]), jnp.asarray(wdet[e, q]))
+        pts = ElementPoints(jnp.asarray(dNdX[e]), jnp.asarray(wdet[e]),
+                            jnp.asarray(np.eye(4)[q]), jnp.asarray(wdet[e, q]))
         out.append((g, pts, e, q))
     return out
 
@@ -79,7 +101,7 @@ def all_points(fom):
 def _block_forces(material, pts, u_e, frozen, a):
     """Point forces (3, P, 8) of the three blocks at one state, and the parts at ``a``."""
     args = (u_e, pts.dNdX, pts.wdet, pts.sel, pts.weight, frozen)
-    f = jax.vmap(point_residual, in_axes=opr._P)
+    f = jax.vmap(point_residual, in_axes=_ALONG)
     rest = f(without_fibre(material), *args, a)[0]
     f0, (_, _, parts), _ = f(material, *args, 0.0)
     f1 = f(material, *args, 1.0)[0]
@@ -90,7 +112,7 @@ def _block_forces(material, pts, u_e, frozen, a):
 def _replay(materials, points, u_hist, times, activation):
     """Per group the point forces (nt, 3, P, 8) along a displacement history ``u_hist``
     (nt, n_nodes, 2), internal states advanced as the full model's."""
-    states0 = tuple(jax.vmap(m.init_state)(opr.point_c(p, u_hist[0][nodes]))
+    states0 = tuple(jax.vmap(m.init_state)(_point_c(p, u_hist[0][nodes]))
                     for m, (p, nodes) in zip(materials, points, strict=True))
 
     def step(states, x):

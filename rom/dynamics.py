@@ -38,7 +38,7 @@ from fullfe.quasistatic import SLOW
 
 from . import newton
 from . import operator as opr
-from .newton import NewtonControl
+from .newton import Factors, NewtonControl
 
 
 class States(NamedTuple):
@@ -60,6 +60,7 @@ class Y(NamedTuple):
     fields: tuple  # (F-bar, S, S_vol) at the RoI points
     indicator: jax.Array  # (r + m,) the second cubature's residual (rom.indicator)
     iterations: jax.Array  # () Newton evaluations of the step
+    tangents: jax.Array  # () of which with a tangent
     cutbacks: jax.Array  # () step halvings the step needed
     converged: jax.Array  # () 1.0 when the step converged
 
@@ -67,7 +68,8 @@ class Y(NamedTuple):
 class Carry(NamedTuple):
     """What a step carries to the next: the reduced coordinates now, the last two increments
     of the reduced coordinates, of the activation and of time (the predictor's data), the
-    activation now, the last tangent, and whether the next step is the start."""
+    activation now, the last tangent's LU factors (Newton's chord keeps them), and whether
+    the next step is the start."""
 
     q: jax.Array
     dq: jax.Array  # q_n - q_{n-1}
@@ -77,11 +79,11 @@ class Carry(NamedTuple):
     da2: jax.Array
     dt: jax.Array
     dt2: jax.Array
-    K: jax.Array
+    factors: Factors
     first: jax.Array  # () True before the start (:func:`rest`): the next step is the start
 
-    def advanced(self, q, a, h, K) -> Carry:
-        return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, K,
+    def advanced(self, q, a, h, factors: Factors) -> Carry:
+        return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, factors,
                      jnp.zeros((), bool))
 
 
@@ -130,6 +132,7 @@ class _Sub(NamedTuple):
     force: jax.Array
     fields: tuple
     evaluations: jax.Array
+    tangents: jax.Array
     cuts: jax.Array
     retry: jax.Array  # the next attempt starts from the last state, not the predictor
     failed: jax.Array
@@ -138,14 +141,15 @@ class _Sub(NamedTuple):
 def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
     """From ``t0`` to ``t1`` with cut-back: on a failed Newton solve the (sub)step is halved,
     up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, force, fields,
-    evaluations, cutbacks, converged)``.
+    (evaluations, tangents), cutbacks, converged)``. Newton starts from the carried tangent
+    factors, except at the start and at a retry (a fresh tangent there).
 
     From :func:`rest` (``c.first``) the step is the start, to the activation at ``t1``: its
     physical length is :data:`~fullfe.quasistatic.SLOW` whatever ``t1 - t0``, and it is not
     cut back (a shorter start has no meaning)."""
     zeros = opr.outputs_like(op, st.roi, c.q)
-    init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(False),
-                jnp.array(False))
+    init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(0),
+                jnp.array(False), jnp.array(False))
 
     def cond(s: _Sub):
         return (s.t < t1 - 1e-12 * (t1 - t0)) & ~s.failed
@@ -156,9 +160,10 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         first = s.carry.first
         hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
         guess = jnp.where(s.retry, s.carry.q, predict(s.carry, hp, a, ctl))
-        q, K, parts, n, ok = newton.robust(op, guess, _frozen(op, s.states, hp), a, ctl)
+        q, fac, parts, n, nt, ok = newton.robust(op, guess, _frozen(op, s.states, hp), a, ctl,
+                                                 s.carry.factors, s.retry | first)
         new_st, force, fields = accept(op, s.states, q, parts, hp, a)
-        nc = s.carry.advanced(q, a, hp, K)
+        nc = s.carry.advanced(q, a, hp, fac)
         pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
         # as the full model: a failure from the extrapolated guess is retried once from the
         # last state, then the step is halved (the start, from rest, is neither)
@@ -167,21 +172,22 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         return _Sub(jnp.where(ok, s.t + h, s.t), jnp.where(halve, 0.5 * h, s.h),
                     pick(nc, s.carry), pick(new_st, s.states),
                     jnp.where(ok, force, s.force), pick(fields, s.fields),
-                    s.evaluations + n, cuts, ~ok & ~s.retry & ~first,
+                    s.evaluations + n, s.tangents + nt, cuts, ~ok & ~s.retry & ~first,
                     halve & ((cuts > ctl.max_cutbacks) | first))
 
     out = jax.lax.while_loop(cond, newton.guarded(cond, body), init)
-    return (out.carry, out.states, out.force, out.fields, out.evaluations, out.cuts,
-            ~out.failed)
+    return (out.carry, out.states, out.force, out.fields, (out.evaluations, out.tangents),
+            out.cuts, ~out.failed)
 
 
 def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
     """From ``t0`` to ``t1`` in one step of :func:`rom.newton.fixed` (no cut-back)."""
     h = t1 - t0
     a = activation(t1)
-    q, K, parts, n, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h), a, ctl)
+    q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h), a,
+                                            ctl)
     new_st, force, fields = accept(op, st, q, parts, h, a)
-    return (c.advanced(q, a, h, K), new_st, force, fields, n, jnp.array(0), ok)
+    return (c.advanced(q, a, h, fac), new_st, force, fields, (n, nt), jnp.array(0), ok)
 
 
 def rest(op, a0) -> tuple[Carry, States]:
@@ -190,7 +196,7 @@ def rest(op, a0) -> tuple[Carry, States]:
     q0 = jnp.zeros(op.n_modes)
     zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
     carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
-                  jnp.zeros((q0.size, q0.size), q0.dtype), jnp.ones((), bool))
+                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool))
     return carry, States(*opr.all_init_states(op, q0))
 
 
@@ -210,9 +216,10 @@ def start(op, a0, ctl: NewtonControl):
 
 
 def _y(st: States, c: Carry, force, out, n, cuts, ok) -> Y:
+    """``n``: the step's (evaluations, tangents)."""
     f = lambda x: jnp.asarray(x, c.q.dtype)  # noqa: E731
     fields, ind = out
-    return Y(st, c.q, force, fields, ind, f(n), f(cuts), f(ok))
+    return Y(st, c.q, force, fields, ind, f(n[0]), f(n[1]), f(cuts), f(ok))
 
 
 def rates(op, y: Y) -> Y:
@@ -229,8 +236,7 @@ def rates(op, y: Y) -> Y:
         zero = jax.tree.map(jnp.zeros_like, st)
         if not isinstance(st, MuscleState):
             return zero
-        lam = jax.vmap(mat.fibre_stretch)(opr.point_c(pts, opr.point_u(pts, opr._pad(pts,
-                                                                                   y.q))))
+        lam = jax.vmap(mat.fibre_stretch)(opr.point_c(pts, y.q))
         tau = mat.tau[None, :, None]
         lag = jnp.where(mat.rate_lag > 0, mat.rate_lag, jnp.inf)  # eps = 0: no ODE for l
         return zero._replace(H=-st.H / tau, L=-st.L / tau, lam=(lam - st.lam) / lag)
@@ -288,7 +294,8 @@ Newton failed at step 2 of NL10_A1.0 and NL5_A0.7 with 4 evaluations, at no late
 def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False):
     """Reduced solution through ``times`` (nt,) under ``activation`` (nt,) values, by
     :func:`diffrax.diffeqsolve`. Returns a dict of per-time arrays: ``q`` (nt, r), ``force``,
-    ``fields`` (the RoI points' (F-bar, S, S_vol)), ``iterations``, ``cutbacks`` and
+    ``fields`` (the RoI points' (F-bar, S, S_vol)), ``iterations`` (Newton evaluations),
+    ``tangents`` (of them with a tangent), ``cutbacks`` and
     ``converged`` (False from a failed step on).
 
     The loop starts at :func:`rest`, one step before ``times[0]`` (not saved): its first step
@@ -306,7 +313,7 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
         ok = ok & ok_k
         first.append(_saved(0, _y(st, carry, force, out, n, cuts, ok), None))
     force, out = opr.outputs_like(op, st.roi, carry.q)
-    y0 = _y(st, carry, force, out, 0, 0, ok)  # not saved: at rest, or first[-1] saved instead
+    y0 = _y(st, carry, force, out, (0, 0), 0, ok)  # not saved: at rest, or first[-1] saved instead
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, args: rates(op, y)), QuasiStaticSolver(op, carry, ctl, fixed),
         t0=grid[k0], t1=times[-1], dt0=None, y0=y0, args=interp,
@@ -324,7 +331,8 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
 def _saved(t, y: Y, args) -> dict:
     """What is saved at each output time: everything but the internal states."""
     return {"q": y.q, "force": y.force, "fields": y.fields, "indicator": y.indicator,
-            "iterations": y.iterations, "cutbacks": y.cutbacks, "converged": y.converged}
+            "iterations": y.iterations, "tangents": y.tangents, "cutbacks": y.cutbacks,
+            "converged": y.converged}
 
 
 solve = jax.jit(solve_history, static_argnames=("ctl", "fixed"))

@@ -42,9 +42,9 @@ def activation_history(mu, times: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class ReducedSolution:
     """One reduced solve: the outputs as a :class:`~fullfe.history.History`, and beside them
-    the reduced coordinates ``q`` (nt, r), the Newton evaluations and the step halvings per
-    step, whether each step converged (False from a failed step on) and the wall time (after
-    compilation)."""
+    the reduced coordinates ``q`` (nt, r), the Newton evaluations (and of them the tangents)
+    and the step halvings per step, whether each step converged (False from a failed step
+    on) and the wall time (after compilation)."""
 
     history: History
     q: np.ndarray
@@ -53,6 +53,7 @@ class ReducedSolution:
     converged: np.ndarray
     wall_s: float
     estimate: ErrorEstimate | None = None  # the trust estimate (rom.trust), when computed
+    tangents: np.ndarray | None = None  # of the evaluations, those with a tangent, per step
 
     @property
     def all_converged(self) -> bool:
@@ -166,7 +167,8 @@ class ReducedModel:
     def _finish(self, out: dict, a: np.ndarray, wall: float) -> ReducedSolution:
         history = History(self.times, a, out["force"], self.roi_outputs(out["fields"]))
         return ReducedSolution(history, out["q"], out["iterations"], out["cutbacks"],
-                               out["converged"], wall, self.estimate(out, a))
+                               out["converged"], wall, self.estimate(out, a),
+                               out.get("tangents"))
 
     def features(self, out: dict, a: np.ndarray) -> dict | None:
         """The indicator's features of a converged solve (``out``: its saved arrays), or

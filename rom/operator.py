@@ -1,22 +1,24 @@
 r"""The hyper-reduced operator: the reduced internal force and tangent as sums over a set of
-Gauss points (an empirical cubature), evaluated with the full model's element code.
+Gauss points (an empirical cubature), each point carrying its own reduced operator.
 
-With :math:`u = \Phi q` on the free dofs (zero on the supports) and cubature points
-:math:`p` with weights :math:`\omega_p`,
+At a point :math:`p` of element :math:`e` the reduced model stores :math:`G_p = D_p\Phi_e`
+(8, r): the rows of the point's and the element centre's deformation gradients in the reduced
+coordinates (:mod:`rom.pointwise`; :math:`\Phi_e` the basis rows at the element's dofs, zero
+on the supports). Then :math:`f_p = f_0 + G_p q`, with no element gather and no full-space
+vector, and
 
 .. math::
-    R(q) = t\sum_p \Phi_{e(p)}^T B_p^T\,\omega_p\, g_p(\bar c_p(\Phi_{e(p)} q)), \qquad
-    K(q) = t\sum_p \Phi_{e(p)}^T K_p\,\Phi_{e(p)},
+    R(q) = t\sum_p G_p^T d_p(f_p), \qquad K(q) = t\sum_p G_p^T A_p(f_p)\,G_p,
 
-:math:`\Phi_e` (8, r) being the basis rows at the dofs of the point's element, :math:`t` the
-thickness, :math:`K_p` the point's consistent tangent (:func:`fullfe.element.
-point_residual_tangent`). With every point of every element at :math:`\omega_p = w_p\det J`
-(``wdet``) this is the plain Galerkin projection. The F-bar dilatation of a point needs
-:math:`J` at the four points of its element: that kinematics is cheap, the constitutive law is
-evaluated at the selected points only.
+:math:`t` the thickness, :math:`d_p` the point's force in ``f`` with its cubature weight
+:math:`\omega_p` folded in, :math:`A_p = \partial d_p/\partial f`. With every point of every
+element at :math:`\omega_p = w_p\det J` this is exactly the plain Galerkin projection of the
+full model (the mean dilatation of a bilinear element is :math:`J` at its centre); a test holds
+it against the full model's assembly.
 
 The outputs come from real points (``fullfe/MODEL.md``, the reduced model's notes): the force
-from the points of the bottom-support elements (every point, exact weights), the RoI
+from the points of the bottom-support elements (every point, exact weights: :math:`-t\sum_p
+h_p\cdot d_p`, :math:`h_p = D_p m_p` of the mask :math:`m_p` of the support's y dofs), the RoI
 quantities from the RoI Gauss points, whose internal states are tracked too.
 
 Within a step the history terms of every point are frozen (``material.freeze``): Newton
@@ -31,26 +33,20 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from fullfe.element_point import (
-    point_fbar,
-    point_frozen_stress,
-    point_kinematics,
-    point_residual,
-    point_residual_tangent,
-)
+from fullfe.element_point import point_frozen_stress
 from fullfe.materials.kinematics import plane_strain_c
 
-_P = (None, 0, 0, 0, 0, 0, 0, None)  # vmap over points: material and activation shared
+from .pointwise import IDENTITY, cbar, fbar, point_force, point_force_tangent
+
+_P = (None, 0, 0, 0, None)  # vmap over points: material and activation shared
 
 
 class Points(NamedTuple):
-    """Gauss points of one material group, each with its element's data."""
+    """Gauss points of one material group, each with its reduced operator."""
 
-    phi: jax.Array  # (P, 8, r): basis rows at the element's dofs (zero rows on supports)
-    dNdX: jax.Array  # (P, 4, 4, 2): the element's shape-function gradients
-    wdet: jax.Array  # (P, 4): the element's quadrature weights (F-bar mean dilatation)
-    sel: jax.Array  # (P, 4): one-hot, which of the element's points this is
+    G: jax.Array  # (P, 8, r): rows of (vec F at the point, vec F at the element centre)
     weight: jax.Array  # (P,): cubature weight (area, cm^2) in the reduced residual
 
     @property
@@ -58,21 +54,40 @@ class Points(NamedTuple):
         return int(self.weight.shape[0])
 
 
+def point_operators(phi_e, dN_point, dN_centre) -> np.ndarray:
+    r""":math:`G = D\Phi_e` (P, 8, r) of points whose elements have basis rows ``phi_e``
+    (P, 8, r) (node-major dofs) and shape-function gradients ``dN_point``, ``dN_centre``
+    (P, 4, 2) at the point and at the element centre: :math:`F_{ij} = \delta_{ij} + \sum_a
+    u_{a,i}\,\partial N_a/\partial X_j`."""
+    phi_e = np.asarray(phi_e)
+    phi = phi_e.reshape(phi_e.shape[:1] + (4, 2) + phi_e.shape[2:])  # (P, node, i, r)
+    rows = [np.einsum("paj,pair->pijr", dN, phi).reshape(phi.shape[:1] + (4,) + phi.shape[3:])
+            for dN in (dN_point, dN_centre)]
+    return np.concatenate(rows, axis=1)
+
+
+def force_rows(mask, dN_point, dN_centre) -> np.ndarray:
+    """:math:`h = D m` (P, 8) of each point's mask ``m`` (P, 8) of element dofs."""
+    m = np.asarray(mask).reshape(-1, 4, 2)
+    return np.concatenate([np.einsum("paj,pai->pij", dN, m).reshape(m.shape[0], 4)
+                           for dN in (dN_point, dN_centre)], axis=1)
+
+
 class CubatureOperator(eqx.Module):
     """Materials and point sets of every group.
 
     ``newton[g]``: the cubature points of group ``g`` (Newton evaluates these);
-    ``force[g]`` and ``force_mask[g]``: the points of the bottom-support elements and, per
-    point, 1 at the element dofs that are the support's y dofs (force = minus their reaction);
-    ``roi``: the RoI Gauss points of the belly group ``roi_group``; ``indicator[g]``: the
-    points of an independent second cubature whose basis rows carry extra modes (the error
-    indicator's, :mod:`rom.indicator`), or ``()`` without one.
+    ``force[g]`` and ``force_rows[g]``: the points of the bottom-support elements and, per
+    point, :math:`h_p` (P, 8) (force = :math:`-t\\sum_p h_p\\cdot d_p`, minus the support's
+    reaction); ``roi``: the RoI Gauss points of the belly group ``roi_group``;
+    ``indicator[g]``: the points of an independent second cubature whose operators carry
+    extra modes (the error indicator's, :mod:`rom.indicator`), or ``()`` without one.
     """
 
     materials: tuple
     newton: tuple
     force: tuple
-    force_mask: tuple
+    force_rows: tuple
     roi: Points
     thickness: float
     roi_group: int = eqx.field(static=True)
@@ -80,30 +95,30 @@ class CubatureOperator(eqx.Module):
 
     @property
     def n_modes(self) -> int:
-        return int(self.newton[0].phi.shape[-1])
+        return int(self.newton[0].G.shape[-1])
 
     @property
     def n_points(self) -> int:
         return sum(p.size for p in self.newton)
 
 
-def point_u(pts: Points, q):
-    """Nodal displacements (P, 4, 2) of the points' elements at reduced coordinates ``q``
-    (one matrix-vector product: a broadcast product and sum measured 4x slower in XLA)."""
-    return (pts.phi.reshape(-1, pts.phi.shape[-1]) @ q).reshape(-1, 4, 2)
+def point_f(pts: Points, q):
+    """``f`` (P, 8) at the points at reduced coordinates ``q`` (one matrix-vector product;
+    an indicator set's extra modes at zero)."""
+    r = pts.G.shape[-1]
+    if q.shape[0] < r:
+        q = jnp.concatenate([q, jnp.zeros(r - q.shape[0], q.dtype)])
+    return (pts.G.reshape(-1, r) @ q).reshape(-1, 8) + jnp.asarray(IDENTITY, q.dtype)
 
 
-def point_c(pts: Points, u_e):
-    """The plane-strain Voigt C-bar (P, 6) at the points, given their elements' nodal
-    displacements ``u_e`` (P, 4, 2)."""
-    c3 = jax.vmap(lambda u, d, w, s: point_kinematics(u, d, w, s)[0])(
-        u_e, pts.dNdX, pts.wdet, pts.sel)
-    return jax.vmap(plane_strain_c)(c3)
+def point_c(pts: Points, q):
+    """The plane-strain Voigt C-bar (P, 6) at the points at ``q``."""
+    return jax.vmap(lambda f: plane_strain_c(cbar(f)))(point_f(pts, q))
 
 
 def init_states(material, pts: Points, q):
     """History-free internal states (pytree, leading axis P) at the points at ``q``."""
-    return jax.vmap(material.init_state)(point_c(pts, point_u(pts, q)))
+    return jax.vmap(material.init_state)(point_c(pts, q))
 
 
 def all_init_states(op: CubatureOperator, q) -> tuple:
@@ -113,14 +128,8 @@ def all_init_states(op: CubatureOperator, q) -> tuple:
     return (tuple(init_states(m, p, q) for m, p in zip(mats, op.newton, strict=True)),
             tuple(init_states(m, p, q) for m, p in zip(mats, op.force, strict=True)),
             init_states(mats[op.roi_group], op.roi, q),
-            tuple(init_states(m, p, _pad(p, q)) for m, p in zip(mats, op.indicator,
-                                                                 strict=True))
+            tuple(init_states(m, p, q) for m, p in zip(mats, op.indicator, strict=True))
             if op.indicator else ())
-
-
-def _pad(pts: Points, q):
-    """``q`` with zeros for the extra modes of an indicator point set."""
-    return jnp.concatenate([q, jnp.zeros(pts.phi.shape[-1] - q.shape[0], q.dtype)])
 
 
 def indicator_residual(op: CubatureOperator, q, states, dt, a):
@@ -130,8 +139,8 @@ def indicator_residual(op: CubatureOperator, q, states, dt, a):
         return jnp.zeros(1, q.dtype), ()
     R, new = 0.0, []
     for mat, pts, st in zip(op.materials, op.indicator, states, strict=True):
-        r, ns, _, _ = _update(mat, pts, _pad(pts, q), st, dt, a)
-        R = R + _project(pts, r)
+        d, ns, _, _ = _update(mat, pts, q, st, dt, a)
+        R = R + _project(pts, d)
         new.append(ns)
     return R * op.thickness, tuple(new)
 
@@ -151,18 +160,18 @@ def advance(material, states, parts, dt):
     return jax.vmap(material.advance, in_axes=(0, 0, None))(states, parts, dt)
 
 
-def _project(pts: Points, r):
-    """:math:`\\sum_p \\Phi_p^T r_p` (r,) of point forces ``r`` (P, 8), one product."""
-    return r.reshape(-1) @ pts.phi.reshape(-1, pts.phi.shape[-1])
+def _project(pts: Points, d):
+    """:math:`\\sum_p G_p^T d_p` (r,) of point forces ``d`` (P, 8), one product."""
+    return d.reshape(-1) @ pts.G.reshape(-1, pts.G.shape[-1])
 
 
 def residual(op: CubatureOperator, q, frozen, a):
     """Reduced residual (r,), per group the evaluation's parts, and the smallest J."""
     R, parts, jmin = 0.0, [], jnp.inf
     for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
-        r, (_, _, pp), jm = jax.vmap(point_residual, in_axes=_P)(
-            mat, point_u(pts, q), pts.dNdX, pts.wdet, pts.sel, pts.weight, fz, a)
-        R = R + _project(pts, r)
+        d, (_, _, pp), jm = jax.vmap(point_force, in_axes=_P)(
+            mat, point_f(pts, q), pts.weight, fz, a)
+        R = R + _project(pts, d)
         parts.append(pp)
         jmin = jnp.minimum(jmin, jnp.min(jm))
     return R * op.thickness, tuple(parts), jmin
@@ -170,15 +179,15 @@ def residual(op: CubatureOperator, q, frozen, a):
 
 def residual_tangent(op: CubatureOperator, q, frozen, a):
     """Reduced residual (r,), tangent (r, r), the parts and the smallest J. The tangent's
-    projection is one matrix product: :math:`[\\Phi_p]^T [K_p\\Phi_p]` over all points."""
+    projection is one matrix product: :math:`[G_p]^T [A_p G_p]` over all points."""
     R, K, parts, jmin = 0.0, 0.0, [], jnp.inf
     for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
-        r, Kp, (_, _, pp), jm = jax.vmap(point_residual_tangent, in_axes=_P)(
-            mat, point_u(pts, q), pts.dNdX, pts.wdet, pts.sel, pts.weight, fz, a)
-        R = R + _project(pts, r)
-        Y = jnp.matmul(Kp, pts.phi)  # (P, 8, r)
-        n = pts.phi.shape[-1]
-        K = K + pts.phi.reshape(-1, n).T @ Y.reshape(-1, n)
+        d, A, (_, _, pp), jm = jax.vmap(point_force_tangent, in_axes=_P)(
+            mat, point_f(pts, q), pts.weight, fz, a)
+        R = R + _project(pts, d)
+        n = pts.G.shape[-1]
+        Y = jnp.matmul(A, pts.G)  # (P, 8, r)
+        K = K + pts.G.reshape(-1, n).T @ Y.reshape(-1, n)
         parts.append(pp)
         jmin = jnp.minimum(jmin, jnp.min(jm))
     return R * op.thickness, K * op.thickness, tuple(parts), jmin
@@ -208,29 +217,30 @@ def outputs_like(op: CubatureOperator, roi_states, q):
     m = op.roi.size
     mat = op.materials[op.roi_group]
     S, S_vol, _ = _point_shapes(mat, freeze(mat, roi_states, 1.0), 0.0)
-    n_ind = op.indicator[0].phi.shape[-1] if op.indicator else 1
+    n_ind = op.indicator[0].G.shape[-1] if op.indicator else 1
     fields = (jnp.zeros((m, 2, 2), q.dtype), _zeros(S, m), _zeros(S_vol, m))
     return jnp.zeros((), q.dtype), (fields, jnp.zeros(n_ind, q.dtype))
 
 
-def _update(material, pts: Points, q, states, dt, a):
-    """One stress update at the points: (point forces (P, 8), new states, S, S_vol)."""
+def _update(material, pts: Points, q, states, dt, a, f=None):
+    """One stress update at the points: (point forces d (P, 8), new states, S, S_vol)."""
     fz = freeze(material, states, dt)
-    r, (S, S_vol, parts), _ = jax.vmap(point_residual, in_axes=_P)(
-        material, point_u(pts, q), pts.dNdX, pts.wdet, pts.sel, pts.weight, fz, a)
-    return r, advance(material, states, parts, dt), S, S_vol
+    f = point_f(pts, q) if f is None else f
+    d, (S, S_vol, parts), _ = jax.vmap(point_force, in_axes=_P)(material, f, pts.weight, fz,
+                                                                 a)
+    return d, advance(material, states, parts, dt), S, S_vol
 
 
 def outputs(op: CubatureOperator, q, force_states, roi_states, dt, a):
     """At an accepted ``q``: the force (N), the new force-point and RoI states, and the RoI
     points' (F-bar (m, 2, 2), S, S_vol (m, 6))."""
     force, new_force = 0.0, []
-    for mat, pts, mask, st in zip(op.materials, op.force, op.force_mask, force_states,
-                                  strict=True):
-        r, new, _, _ = _update(mat, pts, q, st, dt, a)
-        force = force - op.thickness * jnp.sum(mask * r)
+    for mat, pts, h, st in zip(op.materials, op.force, op.force_rows, force_states,
+                               strict=True):
+        d, new, _, _ = _update(mat, pts, q, st, dt, a)
+        force = force - op.thickness * jnp.sum(h * d)
         new_force.append(new)
     mat, pts = op.materials[op.roi_group], op.roi
-    _, new_roi, S, S_vol = _update(mat, pts, q, roi_states, dt, a)
-    Fb = jax.vmap(point_fbar)(point_u(pts, q), pts.dNdX, pts.wdet, pts.sel)
-    return force, tuple(new_force), new_roi, (Fb, S, S_vol)
+    f = point_f(pts, q)
+    _, new_roi, S, S_vol = _update(mat, pts, q, roi_states, dt, a, f)
+    return force, tuple(new_force), new_roi, (jax.vmap(fbar)(f), S, S_vol)

@@ -13,14 +13,14 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from fullfe.assembly import element_dofs, quad_geometry
+from fullfe.assembly import centre_gradients, element_dofs, quad_geometry
 from fullfe.materials.laws import Muscle
 from fullfe.model import MuscleModel
 from fullfe.outputs import build_sampler
 
 from .model import ReducedModel
 from .newton import NewtonControl
-from .operator import CubatureOperator, Points
+from .operator import CubatureOperator, Points, force_rows, point_operators
 from .settings import RomSettings
 
 
@@ -51,6 +51,7 @@ class GalerkinReductor:
         if basis.ndim != 2 or basis.shape[0] != self.free.sum():
             raise ValueError(f"basis must be (n_free={self.free.sum()}, r), got {basis.shape}")
         self.dNdX, self.wdet = quad_geometry(self.problem.mesh)
+        self.dN_centre = centre_gradients(self.problem.mesh)
         weights = self.wdet.copy() if weights is None else np.asarray(weights, dtype=float)
         if weights.shape != self.wdet.shape or np.any(weights < 0) or not np.all(
                 np.isfinite(weights)):
@@ -91,11 +92,11 @@ class GalerkinReductor:
 
     def points(self, elements: np.ndarray, local: np.ndarray, weight: np.ndarray,
                basis: np.ndarray | None = None) -> Points:
-        """The :class:`Points` of Gauss point ``local[i]`` of element ``elements[i]``."""
+        """The :class:`Points` of Gauss point ``local[i]`` of element ``elements[i]``: their
+        reduced operators :math:`G = D\\Phi_e` (:func:`rom.operator.point_operators`)."""
         phi = self.full_basis(basis)[element_dofs(self.problem.mesh)[elements]]
-        return Points(jnp.asarray(phi), jnp.asarray(self.dNdX[elements]),
-                      jnp.asarray(self.wdet[elements]), jnp.asarray(np.eye(4)[local]),
-                      jnp.asarray(weight, dtype=float))
+        G = point_operators(phi, self.dNdX[elements, local], self.dN_centre[elements])
+        return Points(jnp.asarray(G), jnp.asarray(weight, dtype=float))
 
     def roi_points(self) -> tuple[np.ndarray, np.ndarray]:
         """(belly-local element, local point) of every RoI Gauss point, each once."""
@@ -105,13 +106,15 @@ class GalerkinReductor:
 
     def _force_points(self, g: int) -> tuple[Points, np.ndarray]:
         """Every point of group ``g``'s bottom-support elements (exact weights) and, per
-        point, 1 at the element dofs that are the support's y dofs."""
+        point, its force row :math:`h = D m` of the mask :math:`m` (1 at the element dofs
+        that are the support's y dofs)."""
         elems = self.groups[g].elements
         mask = np.isin(element_dofs(self.problem.mesh)[elems], self.fom.force_dofs())
         on = elems[mask.any(axis=1)]
         e, q = np.repeat(on, 4), np.tile(np.arange(4), on.size)
         m = np.isin(element_dofs(self.problem.mesh)[e], self.fom.force_dofs()).astype(float)
-        return self.points(e, q, self.wdet[e, q]), jnp.asarray(m)
+        h = force_rows(m, self.dNdX[e, q], self.dN_centre[e])
+        return self.points(e, q, self.wdet[e, q]), jnp.asarray(h)
 
     def _selected(self, grp, weights, bucket: int | None, at_least: int = 0):
         """The group's points of positive weight: (elements, local points, weights), padded
@@ -164,7 +167,8 @@ class GalerkinReductor:
         rate, s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
         ``bucket``, ``at_least``: see :meth:`operator`."""
         settings = RomSettings.from_config(self.fom.cfg)
-        control = control or NewtonControl(xtol=settings.xtol)
+        control = control or NewtonControl(xtol=settings.xtol,
+                                           chord=settings.tangent == "chord")
         lag = float(settings.rate_lag if rate_lag is None else rate_lag)
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")

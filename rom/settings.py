@@ -14,6 +14,9 @@ from typing import Any
 
 from fullfe.config import require
 
+TANGENTS = ("newton", "chord")
+"""The Newton variants of ``[rom] tangent`` (:mod:`rom.newton`)."""
+
 
 def _positive(value, key: str, integer: bool = False, zero: bool = False) -> float | int:
     kind = int if integer else (int, float)
@@ -35,6 +38,7 @@ class RomSettings:
     ``cubature_rtol``: relative training residual of the empirical cubature's greedy NNLS;
     ``cubature_stride``: every how many steps of a training history the cubature is fitted;
     ``rate_lag``: the lag of the fibre stretch rate (s); ``xtol``: Newton's step tolerance;
+    ``tangent``: ``"newton"`` or ``"chord"`` (:mod:`rom.newton`);
     ``indicator_modes``: the extra POD modes of the error indicator; ``greedy_budget``: FE runs
     the greedy training may add; ``greedy_candidates``: histories it screens;
     ``greedy_per_iteration``: FE runs per iteration (in parallel); ``calibration_runs``: FE runs
@@ -49,6 +53,7 @@ class RomSettings:
     cubature_stride: int
     rate_lag: float
     xtol: float
+    tangent: str
     indicator_modes: int
     greedy_budget: int
     greedy_candidates: int
@@ -75,6 +80,9 @@ class RomSettings:
         _positive(self.cubature_stride, "cubature_stride", integer=True)
         _positive(self.rate_lag, "rate_lag", zero=True)
         _positive(self.xtol, "xtol")
+        if self.tangent not in TANGENTS:
+            raise ValueError(f"'rom.tangent' must be one of {', '.join(TANGENTS)}, got "
+                             f"{self.tangent!r}")
         _positive(self.indicator_modes, "indicator_modes", integer=True)
         _positive(self.greedy_budget, "greedy_budget", integer=True, zero=True)
         _positive(self.greedy_candidates, "greedy_candidates", integer=True)

@@ -156,4 +156,5 @@ def test_step_costs_time_and_count_each_piece_at_the_models_points(trained):
     assert p["residual and tangent"]["mflop"] > p["residual"]["mflop"] > 0
     assert all(np.isfinite(x["ms"]) and x["ms"] > 0 and x["mb"] > 0 for x in p.values())
     assert c["steps"] >= model.times.size and c["evaluations"] >= c["steps"]
+    assert 1 <= c["tangents"] <= c["evaluations"]
     assert c["floor_ms"] > 0 and c["pieces_ms"] > 0

@@ -53,8 +53,9 @@ def test_the_start_is_the_first_step_and_leaves_the_history_free_state(full_rank
     _, _, red = full_rank
     model = red.reduce()
     op, ctl, a0 = model.op, model.control, 0.02  # from rest: 0.05 is too far (as before)
-    c, st, force, _, n, cuts, ok = jax.jit(dyn.start, static_argnames="ctl")(op, a0, ctl)
-    assert bool(ok) and int(cuts) == 0 and int(n) >= 2
+    c, st, force, _, (n, nt), cuts, ok = jax.jit(dyn.start, static_argnames="ctl")(op, a0,
+                                                                                   ctl)
+    assert bool(ok) and int(cuts) == 0 and int(n) >= 2 and 1 <= int(nt) <= int(n)
     assert not bool(c.first) and float(jnp.linalg.norm(c.q)) > 0
     belly = [i for i, m in enumerate(op.materials) if isinstance(m, Muscle)]
     assert len(belly) == 1
@@ -68,7 +69,39 @@ def test_the_start_is_the_first_step_and_leaves_the_history_free_state(full_rank
     sol = model.solve(np.full(model.times.shape, a0))  # the loop's first saved instant
     np.testing.assert_allclose(sol.q[0], c.q, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(sol.history.force[0], force, rtol=1e-12)
-    assert sol.iterations[0] == n
+    assert sol.iterations[0] == n and sol.tangents[0] == nt
+
+
+def test_the_chord_reuses_kept_factors_and_meets_the_same_test(full_rank):
+    """``[rom] tangent = "chord"`` (rom/newton.py): from near a solution, with the factors a
+    Newton solve left there, the chord converges on residuals alone (no tangent), where
+    Newton takes one; both meet the same test, so they agree to the tolerance. A whole
+    solve with the chord agrees with Newton's far below the model's errors."""
+    from rom.newton import Factors, robust
+
+    fom, fe, red = full_rank
+    model = red.reduce()
+    sol = model.solve(PROFILE)
+    op, ctl, k = model.op, model.control, 5
+    q = jnp.asarray(sol.q[k])
+    states = opr.all_init_states(op, q)[0]
+    frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, states, strict=True))
+    a = float(sol.history.activation[k])
+    step = jax.jit(robust, static_argnames="ctl")
+    qn, fac, _, n, nt, ok = step(op, q * 1.001, frozen, a, ctl, Factors.none(q.size, q.dtype),
+                                 True)
+    assert bool(ok) and int(nt) >= 1
+    near = qn * (1 + 1e-5)
+    chord = ctl._replace(chord=True)
+    qc, _, _, n, nt, ok = step(op, near, frozen, a, chord, fac, False)
+    assert bool(ok) and int(nt) == 0 and int(n) >= 2
+    assert float(jnp.linalg.norm(qc - qn)) <= 2 * ctl.xtol * float(jnp.linalg.norm(qn))
+    assert int(step(op, near, frozen, a, ctl, fac, False)[4]) >= 1  # Newton: a tangent
+    model.control = chord
+    whole = model.solve(PROFILE)
+    assert whole.all_converged and np.all(whole.tangents <= whole.iterations)
+    assert rel(whole.history.force, sol.history.force) < 1e-8  # measured 1.7e-10
+    assert max(rel(whole.history.roi[x], sol.history.roi[x]) for x in sol.history.roi) < 1e-7
 
 
 @pytest.mark.slow  # 40-60 s from a cold compilation cache (CI's 8-minute budget)
