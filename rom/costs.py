@@ -102,4 +102,4 @@ def print_costs(c: dict, fe_s: float, solve_s: float) -> None:
           f"({100 * outside / (1e3 * solve_s):.0f} %)")
     print(f"floor at these points (one residual per step, the indicator, the outputs): "
           f"{c['floor_ms']:.0f} ms, at most {1e3 * fe_s / c['floor_ms']:.0f}x the FE's "
-          f"{fe_s:.2f} s", flush=True)
+          f"{fe_s:.2f} s (target: >= 100x)", flush=True)

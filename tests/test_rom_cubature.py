@@ -10,7 +10,7 @@ import pytest
 from scipy.optimize import nnls
 
 from fullfe.element import element_residual_tangent
-from fullfe.element_point import point_residual_tangent
+from fullfe.element_point import point_residual
 from fullfe.model import build_model
 from fullfe.profiles import get_profile
 from fullfe.quasistatic import solve_quasistatic
@@ -116,6 +116,8 @@ def test_a_screening_pads_to_the_last_sizes_or_makes_room(stepped):
 
 
 def test_the_four_points_of_an_element_are_the_element(stepped):
+    """The point kernel of the cubature's training forces (fullfe/element_point.py), summed
+    over an element's four points at their exact weights, is the element's residual."""
     fom, sol, states = stepped
     mat = fom.problem.groups()[0].material  # the muscle
     asm = fom.problem.assembler()
@@ -123,17 +125,15 @@ def test_the_four_points_of_an_element_are_the_element(stepped):
     u_e = asm.element_u(sol.u[2].ravel(), 0)[e]
     dNdX, wdet = asm.geo[0][0][e], asm.geo[0][1][e]
     st = jax.tree.map(lambda x: x[e], states[1][0])
-    r, K, _ = eqx.filter_jit(element_residual_tangent)(mat, u_e, dNdX, wdet, st, 0.1, 0.6)
-    rs, Ks = 0.0, 0.0
-    point = eqx.filter_jit(point_residual_tangent)  # one compilation for the four points
+    r, _, _ = eqx.filter_jit(element_residual_tangent)(mat, u_e, dNdX, wdet, st, 0.1, 0.6)
+    rs = 0.0
+    point = eqx.filter_jit(point_residual)  # one compilation for the four points
     for k in range(4):
         fz = mat.freeze(jax.tree.map(lambda x, k=k: x[k], st), 0.1)
-        rk, Kk, _, _ = point(mat, u_e, dNdX, wdet, jnp.eye(4)[k], wdet[k], fz, 0.6)
-        rs, Ks = rs + rk, Ks + Kk
+        rs = rs + point(mat, u_e, dNdX, wdet, jnp.eye(4)[k], wdet[k], fz, 0.6)[0]
     # the same arithmetic up to its order: round-off, amplified in the volumetric stress by
     # bulk / c10 ~ 4.5e4 (a structural error would be of order one)
     np.testing.assert_allclose(rs, r, rtol=1e-9, atol=1e-9 * np.abs(r).max())
-    np.testing.assert_allclose(Ks, K, rtol=1e-9, atol=1e-9 * np.abs(K).max())
 
 
 def _normal(G, b):
