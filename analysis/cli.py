@@ -45,11 +45,17 @@ def _bench(args) -> int:
 def _fe(args) -> int:
     from pathlib import Path
 
-    from fullfe.profiles import parse_profiles
+    import numpy as np
+
+    from fullfe.profiles import parse_profiles, resolution_warning
     from fullfe.sweep import run_sweep
 
     cfg = _config(args)
     profiles = parse_profiles(args.profiles, duration=float(cfg["time"]["duration"]))
+    times = np.linspace(0.0, float(cfg["time"]["duration"]), int(cfg["time"]["steps"]) + 1)
+    for p in profiles:
+        if (w := resolution_warning(p, times)) is not None:
+            logging.getLogger("pennate").warning(f"warning: {w}")
     failures = run_sweep(profiles, cfg, Path(args.out), jobs=args.jobs, scheduler=args.scheduler,
                          outputs=_outputs(args.outputs))
     if failures:

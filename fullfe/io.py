@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import tempfile
 from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
@@ -78,17 +79,52 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+MAX_CSV_BYTES = 64 * 2**20
+"""The largest CSV input read (bytes): a larger file is refused before it is read."""
+
+MAX_CSV_ROWS = 200_000
+"""The most data rows a CSV input may have (a 1-s history sampled at 200 kHz; about 10⁶
+samples exhausted the memory of a fit)."""
+
+
+def check_csv_size(path: Path, rows: int | None = None) -> None:
+    """A clear error when the CSV file ``path`` is larger than :data:`MAX_CSV_BYTES`, or has
+    more than :data:`MAX_CSV_ROWS` data ``rows`` (when given)."""
+    size = Path(path).stat().st_size
+    if size > MAX_CSV_BYTES:
+        raise ValueError(f"'{path}' is {size / 2**20:.1f} MiB; a CSV input may be at most "
+                         f"{MAX_CSV_BYTES // 2**20} MiB")
+    if rows is not None and rows > MAX_CSV_ROWS:
+        raise ValueError(f"'{path}' has {rows} data rows; a CSV input may have at most "
+                         f"{MAX_CSV_ROWS}")
+
+
+def safe_name(stem: str, default: str) -> str:
+    """A file or folder name made of ``stem``: letters, digits, '.', '_' and '-' only, not
+    starting with '.' (so never '..' or hidden), ``default`` when nothing is left."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", stem).lstrip(".") or default
+
+
 def read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
-    """Header and data rows of a CSV file; a clear error naming a missing, unreadable or
-    empty file (the one CSV reader of the package)."""
+    """Header and data rows of a CSV file (a byte-order mark dropped); a clear error naming
+    a missing, unreadable, too large or empty file, or the line a parser error is at (the
+    one CSV reader of the package)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"missing output file '{path}'")
+    check_csv_size(path)
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as err:
-        raise ValueError(f"cannot read '{path}': {err}") from err
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f)
+            rows = []
+            for row in reader:
+                rows.append(row)
+                if len(rows) > MAX_CSV_ROWS + 1:
+                    check_csv_size(path, len(rows) - 1)
+    except csv.Error as err:
+        raise ValueError(f"'{path}', line {reader.line_num}: {err}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"cannot read '{path}': {err}") from None
     if len(rows) < 2:
         raise ValueError(f"'{path}' has no data rows")
     return rows[0], rows[1:]

@@ -24,7 +24,6 @@ from __future__ import annotations
 import csv
 import difflib
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .families import FAMILIES, check_params, shape, spec_name
+from .io import MAX_CSV_ROWS, check_csv_size, safe_name
 
 __all__ = ["PROFILE_NAMES", "TABLE4_A0", "TABLE4_FAMILIES", "Profile", "get_profile",
            "parse_profiles", "table4_family", "table4_name"]
@@ -317,15 +317,29 @@ def _parse_spec(spec: str, duration: float) -> Profile:
     return Profile(name=name, family=family, A0=A0, k=k, duration=duration)
 
 
+def _rows(path: Path, text: str):
+    """``(line number, row)`` of an activation CSV; a parser error (a field over the csv
+    module's limit, a stray quote) as the one-line error naming its line."""
+    reader = csv.reader(text.splitlines())
+    try:
+        for row in reader:
+            yield reader.line_num, row
+    except csv.Error as err:
+        raise ValueError(f"{path}, line {reader.line_num}: {err}") from None
+
+
 def _read_csv(path: Path, duration: float) -> Profile:
     try:
+        check_csv_size(path)
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as err:
         raise ValueError(f"cannot read activation CSV {str(path)!r}: {err}") from None
     times: list[float] = []
     values: list[float] = []
     first = True
-    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+    for lineno, row in _rows(path, text):
+        if len(times) >= MAX_CSV_ROWS:
+            check_csv_size(path, len(times) + 1)
         cells = [cell.strip() for cell in row]
         if not any(cells):
             continue
@@ -349,9 +363,41 @@ def _read_csv(path: Path, duration: float) -> Profile:
         times.append(parsed[0])
         values.append(parsed[1])
     _check_samples(times, values, duration, source=str(path))
-    name = re.sub(r"[^A-Za-z0-9._-]", "_", path.stem).lstrip(".") or "csv"
+    name = safe_name(path.stem, "csv")
     return Profile(name=name, family="csv", A0=max(values), k=None, duration=duration,
                    times=tuple(times), values=tuple(values))
+
+
+RESOLUTION = 0.02
+"""A history that strays more than this (activation units) from the linear interpolation of
+its values on a time grid, between the grid's points, has detail that grid does not resolve:
+the models see the activation at the grid's times only."""
+
+
+def unresolved(profile: Profile, times) -> float:
+    """The largest distance between ``profile`` and the linear interpolation of its values at
+    ``times``, over 16 points per step and a CSV profile's own samples."""
+    times = np.asarray(times, dtype=float)
+    t = np.linspace(times[:-1], times[1:], 16, endpoint=False, axis=1).ravel()
+    own = np.asarray(profile.times, dtype=float)
+    t = np.concatenate([t, own[(own >= times[0]) & (own <= times[-1])]])
+    return float(np.max(np.abs(profile(t) - np.interp(t, times, profile(times))), initial=0.0))
+
+
+def resolution_warning(profile: Profile, times) -> str | None:
+    """A warning naming ``--steps`` when the grid ``times`` does not resolve ``profile``
+    (:func:`unresolved` above :data:`RESOLUTION`), with the fewest steps (up to 64 times as
+    many) that would; None when it does."""
+    times = np.asarray(times, dtype=float)
+    off, steps = unresolved(profile, times), times.size - 1
+    if off <= RESOLUTION:
+        return None
+    need = next((k * steps for k in (2, 4, 8, 16, 32, 64) if unresolved(
+        profile, np.linspace(times[0], times[-1], k * steps + 1)) <= RESOLUTION), None)
+    hint = f"--steps {need} resolves it" if need else "--steps 64 times as many does not"
+    return (f"activation history '{profile.name}' has more detail than the {steps}-step time "
+            f"grid resolves: between the grid's times it strays up to {off:.3g} from their "
+            f"linear interpolation, and the model sees the grid's values only; {hint}")
 
 
 def get_profile(spec: str, duration: float = 1.0) -> Profile:

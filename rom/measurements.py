@@ -55,7 +55,7 @@ class Measurements:
                  columns: tuple[str, ...] | None = None) -> Measurements:
         """Read and check a data file; ``columns``: only these (the file may hold more, e.g.
         a full ``timeseries.csv``), else every column but ``t``."""
-        from fullfe.io import numeric_columns, read_csv
+        from fullfe.io import numeric_columns, read_csv, safe_name
 
         path = Path(path)
         header, rows = read_csv(path)
@@ -65,7 +65,8 @@ class Measurements:
         if not columns:
             _known(names, str(path))
         data = numeric_columns(path, header, rows, ("t", *names))
-        m = cls(data["t"], names, np.column_stack([data[c] for c in names]), path.stem)
+        m = cls(data["t"], names, np.column_stack([data[c] for c in names]),
+                safe_name(path.stem, "data"))
         m.within(duration)
         return m
 

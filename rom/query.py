@@ -16,7 +16,7 @@ import numpy as np
 from fullfe.history import ROI_NAMES, History
 from fullfe.io import write_json
 from fullfe.model import MuscleModel
-from fullfe.profiles import Profile, get_profile
+from fullfe.profiles import Profile, get_profile, resolution_warning
 
 from .errors import TARGETS, output_errors, summary
 from .io import load_reductor, read_meta
@@ -109,6 +109,9 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
     for w in envelope_warnings(profile, meta, rom.times):
         warnings.warn(f"query outside the training envelope: {w}", stacklevel=2)
         log.warning(f"warning: query outside the training envelope: {w}")
+    if (w := resolution_warning(profile, rom.times)) is not None:
+        log.warning(f"warning: {w} (in `pennate fe --profiles SPEC --steps N`: the reduced "
+                    f"model's grid is the one it was trained on)")
     sol = rom.solve_exported(profile)
     est = sol.estimate
     trusted = sol.all_converged and est is not None and est.trusted

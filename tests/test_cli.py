@@ -34,3 +34,25 @@ def test_help_imports_nothing_heavy():
     out = subprocess.run([sys.executable, "-c", HELP_IMPORTS], capture_output=True, text=True,
                          check=True).stdout.split()
     assert int(out[0]) >= 7 and out[1] == "none", out
+
+
+def test_fe_warns_of_a_history_finer_than_its_grid(tmp_path, monkeypatch, capsys):
+    """`pennate fe` names --steps when the time grid does not resolve a history (the FE
+    itself is not run here)."""
+    import numpy as np
+
+    import fullfe.sweep
+    from analysis.cli import main
+
+    t = np.linspace(0.0, 1.0, 2001)
+    csv = tmp_path / "osc.csv"
+    csv.write_text("t,a\n" + "\n".join(f"{x},{0.5 + 0.4 * np.sin(120 * np.pi * x)}" for x in t))
+    ran = []
+    monkeypatch.setattr(fullfe.sweep, "run_sweep", lambda profiles, *a, **k: ran.append(
+        [p.name for p in profiles]) or [])
+    assert main(["fe", "--profiles", f"{csv},L_A0.5", "--out", str(tmp_path / "out"),
+                 "--steps", "100"]) == 0
+    err = capsys.readouterr().err
+    assert ran == [["osc", "L_A0.5"]]
+    assert "'osc' has more detail than the 100-step time grid" in err
+    assert "--steps 800 resolves it" in err and "'L_A0.5'" not in err

@@ -185,3 +185,27 @@ def test_the_study_scores_both_methods_and_writes_its_section(trained, tmp_path)
     stamp = (folder / "cases" / f"{HELD_OUT}.json").stat().st_mtime_ns
     run_infer_study(out, rom_path(out), jobs=1, profiles=[HELD_OUT])
     assert (folder / "cases" / f"{HELD_OUT}.json").stat().st_mtime_ns == stamp
+
+
+def test_data_file_names_are_sanitised_and_a_bom_is_dropped(tmp_path):
+    """A data file named '...csv' (stem '..') must not name OUT/infer/.. (OUT itself); a
+    byte-order mark before the header is not part of the column 't'."""
+    rows = [[0.1 * i, 0.01 * i] for i in range(6)]
+    dots = _write(tmp_path / "...csv", ["t", "D_e1"], rows)
+    assert Measurements.from_csv(dots, duration=1.0).name == "data"
+    odd = _write(tmp_path / "mri scan (1).csv", ["t", "D_e1"], rows)
+    assert Measurements.from_csv(odd, duration=1.0).name == "mri_scan__1_"
+    bom = tmp_path / "bom.csv"
+    bom.write_text("\ufefft,D_e1\n" + "\n".join(f"{t},{v}" for t, v in rows) + "\n",
+                   encoding="utf-8")
+    m = Measurements.from_csv(bom, duration=1.0)
+    assert m.columns == ("D_e1",) and np.allclose(m.values[:, 0], [r[1] for r in rows])
+
+
+def test_too_large_data_gets_an_error_naming_the_limit(tmp_path):
+    from fullfe.io import MAX_CSV_ROWS
+
+    n = MAX_CSV_ROWS + 1
+    path = _write(tmp_path / "big.csv", ["t", "D_e1"], [[i / n, 0.0] for i in range(n)])
+    with pytest.raises(ValueError, match=rf"{n} data rows; a CSV input may have at most"):
+        Measurements.from_csv(path, duration=1.0)

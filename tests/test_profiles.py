@@ -319,3 +319,41 @@ def test_random_histories_have_a_bounded_rate_and_low_levels():
 def test_bad_family_specs(spec, match):
     with pytest.raises(ValueError, match=match):
         get_profile(spec)
+
+
+def test_a_csv_parser_error_is_the_one_line_error_naming_its_line(tmp_path):
+    """A field over the csv module's limit (131,072 characters) is a clear error, not a
+    traceback; a byte-order mark is dropped."""
+    with pytest.raises(ValueError, match=r"line 3: field larger than field limit"):
+        get_profile(write(tmp_path, "t,a\n0,0\n0.5," + "1" * 200_000 + "\n1,1\n"))
+    assert get_profile(write(tmp_path, "\ufefft,a\n0,0\n1,1\n"))(0.5) == 0.5
+
+
+def test_csv_inputs_are_bounded_with_an_error_naming_the_limit(tmp_path):
+    from fullfe.io import MAX_CSV_ROWS
+
+    n = MAX_CSV_ROWS + 1
+    rows = "\n".join(f"{i / (n - 1)!r},0.5" for i in range(n))
+    with pytest.raises(ValueError, match=rf"{n} data rows; a CSV input may have at most "
+                                         rf"{MAX_CSV_ROWS}"):
+        get_profile(write(tmp_path, "t,a\n" + rows + "\n"))
+
+
+def test_a_history_finer_than_the_time_grid_gets_a_warning_naming_steps(tmp_path):
+    """A 60 Hz oscillation sampled at 2 kHz is not resolved by 100 steps (the models see the
+    grid's values only): the warning names the --steps that resolve it. The fifteen and the
+    named families are resolved by the default grid."""
+    from fullfe.profiles import RESOLUTION, resolution_warning, unresolved
+
+    t = np.linspace(0.0, 1.0, 2001)
+    text = "t,a\n" + "\n".join(f"{x},{0.5 + 0.4 * np.sin(120 * np.pi * x)}" for x in t)
+    osc = get_profile(write(tmp_path, text, "osc.csv"))
+    grid = np.linspace(0.0, 1.0, 101)
+    warning = resolution_warning(osc, grid)
+    assert warning is not None and "--steps 800 resolves it" in warning, warning
+    assert unresolved(osc, np.linspace(0.0, 1.0, 801)) <= RESOLUTION
+    for p in parse_profiles("all") + [get_profile(s) for s in (
+            "pulses:A0=0.5,n=3", "rhr:A0=0.6", "risefall:A0=0.8,peak=0.3", "random:seed=3")]:
+        assert resolution_warning(p, grid) is None, p.name
+    coarse = resolution_warning(get_profile("pulses:A0=0.5,n=3"), np.linspace(0, 1, 11))
+    assert coarse is not None and "10-step time grid" in coarse and "--steps" in coarse
