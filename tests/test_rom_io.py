@@ -66,3 +66,83 @@ def test_corrupt_or_truncated_file_is_a_clear_error(coarse_cfg, tmp_path):
     for bad in ("cut.npz", "junk.npz"):
         with pytest.raises(ValueError, match="corrupt or truncated"):
             load_reductor(tmp_path / bad, fom)
+
+
+def _rewrite(path, out, **changes):
+    """A copy of the model file ``path`` at ``out`` with some arrays or meta changed and its
+    recorded hash left as it was (what an edit or a transplant leaves)."""
+    import json
+
+    with np.load(path, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    meta.update(changes.pop("meta", {}))
+    arrays.update(changes)
+    np.savez(out, meta=json.dumps(meta), **arrays)
+    return out
+
+
+def _error_model_arrays(n_features=10, n=6, groups=3):
+    rng = np.random.default_rng(3)
+    X = rng.random((n, n_features))
+    return {"cal_X": X, "cal_Y": rng.random((n, groups)), "cal_mean": np.zeros(X.shape[1]),
+            "cal_scale": np.ones(X.shape[1]), "cal_theta": rng.random((groups, 3)),
+            "cal_z": np.ones(groups)}
+
+
+def test_a_changed_model_file_is_refused_and_an_unhashed_one_loses_its_error_model(
+        coarse_cfg, tmp_path):
+    """The content hash: an edited error model (the arrays that make answers 'trusted') or
+    basis is refused; a file without a hash (an older version's) loads without its error
+    model. Arrays of the wrong shape or not finite are refused, each with a clear error."""
+    fom = build_model(coarse_cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    red = GalerkinReductor(fom, np.eye(n_free)[:, :3])
+    path = save_reductor(tmp_path / "rom.npz", red)
+    assert read_meta(path)["content_sha256"]
+    assert load_reductor(path, fom).error_model is None  # none was saved
+    with np.load(path) as f:
+        basis = f["basis"]
+    edited = _rewrite(path, tmp_path / "edited.npz", **_error_model_arrays())
+    moved = _rewrite(path, tmp_path / "moved.npz", basis=basis * 1.0001)
+    claimed = _rewrite(path, tmp_path / "claimed.npz", meta={"n_modes": 7})
+    for bad in (edited, moved, claimed):
+        with pytest.raises(ValueError, match="does not match its recorded hash"):
+            load_reductor(bad, fom)
+    blank = _rewrite(edited, tmp_path / "blank.npz", meta={"content_sha256": None})
+    with pytest.raises(ValueError, match="does not match its recorded hash"):
+        load_reductor(blank, fom)
+    import json
+
+    with np.load(edited, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    meta.pop("content_sha256")
+    np.savez(tmp_path / "older.npz", meta=json.dumps(meta), **arrays)
+    older = load_reductor(tmp_path / "older.npz", fom)  # an older version's file: it loads,
+    assert older.error_model is None  # but the error model it claims is not used
+
+
+@pytest.mark.parametrize(("name", "value", "match"), [
+    ("basis", "nan", "'basis' is not all finite"),
+    ("basis", "short", r"'basis' has shape \(\d+, 3\), expected"),
+    ("weights", "wide", r"'weights' has shape \(\d+, 5\), expected"),
+])
+def test_bad_arrays_are_refused(coarse_cfg, tmp_path, name, value, match):
+    import json
+
+    from rom.io import content_hash
+
+    fom = build_model(coarse_cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, np.eye(n_free)[:, :3]))
+    with np.load(path, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    a = arrays[name].copy()
+    arrays[name] = {"nan": np.where(a == a.max(), np.nan, a), "short": a[:-2],
+                    "wide": np.concatenate([a, a[:, :1]], axis=1)}[value]
+    meta["content_sha256"] = content_hash(meta, arrays)  # consistent, yet wrong
+    np.savez(tmp_path / "bad.npz", meta=json.dumps(meta), **arrays)
+    with pytest.raises(ValueError, match=match):
+        load_reductor(tmp_path / "bad.npz", fom)
