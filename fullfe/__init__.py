@@ -36,15 +36,26 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     """Keep JAX's compiled kernels on disk so that a new process does not compile again.
 
     The folder is ``path``, else ``$PENNATE_JAX_CACHE``, else ``~/.cache/pennate/jax``;
-    ``PENNATE_JAX_CACHE=off`` disables it. Returns the folder used (or None).
+    ``PENNATE_JAX_CACHE=off`` disables it. It holds code that this process will run, so it is
+    used only when it is private to this user (:func:`fullfe.private.private_folder`: made
+    with mode 0700, owner and mode checked, no symlink); otherwise a warning says why and
+    nothing is cached. Returns the folder used (or None).
     """
     path = path or os.environ.get("PENNATE_JAX_CACHE") or os.path.join(
         os.path.expanduser("~"), ".cache", "pennate", "jax")
     if path == "off":
         return None
+    import logging
+
+    from .private import UnsafeFolder, private_folder
+
+    try:
+        private_folder(path)
+    except (UnsafeFolder, OSError) as err:
+        logging.getLogger(__name__).warning(f"warning: no compilation cache: {err}")
+        return None
     import jax
 
-    os.makedirs(path, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)

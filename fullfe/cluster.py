@@ -15,7 +15,7 @@ process pool, and so are the results: every task runs :func:`fullfe.sweep.run_on
 - **Each worker.** :func:`prepare_worker` caps JAX's threads (one task per worker, one
   thread per task: the cluster's parallelism is its workers, and several busy thread pools
   per core only contend), puts the JAX compilation cache on local disk,
-  ``$PENNATE_JAX_CACHE`` or ``<tmp>/pennate-jax-<host>`` (a compilation cache on a network
+  ``$PENNATE_JAX_CACHE`` or ``<tmp>/pennate-jax-<user>-<host>`` (a compilation cache on a network
   filesystem shared by hundreds of workers is slow and contended; a ``LocalCluster``'s workers
   share this machine's cache, that of the local sweep), and undoes the memory
   setting a Dask nanny gives its workers (:func:`relax_malloc_trim`).
@@ -38,6 +38,7 @@ from concurrent.futures import as_completed
 from contextlib import contextmanager
 from pathlib import Path
 
+from .private import user_tag
 from .staging import host_tag
 from .sweep import Task, run_one, task_result
 
@@ -50,9 +51,10 @@ VISIBLE_WAIT_S = 30.0  # a shared filesystem may show another host's rename a li
 
 def worker_cache_dir() -> str:
     """The JAX compilation cache of a worker: ``$PENNATE_JAX_CACHE``, else on local disk
-    ``<tmp>/pennate-jax-<host>`` (``tmp``: ``$TMPDIR`` or the system's)."""
+    ``<tmp>/pennate-jax-<user>-<host>`` (``tmp``: ``$TMPDIR`` or the system's; per user, and
+    checked private by :func:`fullfe.enable_compilation_cache` like every cache folder)."""
     return os.environ.get("PENNATE_JAX_CACHE") or os.path.join(
-        tempfile.gettempdir(), f"pennate-jax-{host_tag()}")
+        tempfile.gettempdir(), f"pennate-jax-{user_tag()}-{host_tag()}")
 
 
 def worker_env(env: dict[str, str] | None = None) -> dict[str, str]:

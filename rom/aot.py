@@ -6,12 +6,15 @@ skip it; the exported StableHLO is read back in milliseconds, and its compilatio
 hit of the persistent cache. The artifact lives in ``<JAX cache>/exports/`` (our own cache,
 never a file the user hands us), under a key of everything it depends on: the reduced
 operator's arrays, the time grid, the Newton control, the source of ``fullfe`` and ``rom``,
-and the JAX version. Without a compilation cache (``PENNATE_JAX_CACHE=off``) nothing is kept.
+the JAX version and backend. The folder is used only when it is private to the user
+(:mod:`fullfe.private`), and a failure to write the artifact never fails the solve. Without
+a compilation cache (``PENNATE_JAX_CACHE=off``) nothing is kept.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 from pathlib import Path
 
 import jax
@@ -19,6 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from fullfe.io import atomic_path
+from fullfe.private import UnsafeFolder, private_folder
+
+log = logging.getLogger(__name__)
 
 
 def _source_hash() -> str:
@@ -41,6 +47,7 @@ def export_key(model) -> str:
     h.update(np.asarray(model.times).tobytes())
     h.update(repr(tuple(model.control)).encode())
     h.update(jax.__version__.encode())
+    h.update(jax.default_backend().encode())  # a program lowered for one backend only
     h.update(_source_hash().encode())
     return h.hexdigest()[:24]
 
@@ -59,6 +66,11 @@ def exported_solve(model):
     folder = _folder()
     if folder is None:
         return None
+    try:
+        private_folder(folder)  # its programs run here: only from a folder of our own
+    except (UnsafeFolder, OSError) as err:
+        log.warning(f"warning: the exported solve is not cached: {err}")
+        return None
     path = folder / f"{export_key(model)}.jaxexport"
     if path.is_file():
         try:
@@ -72,7 +84,9 @@ def exported_solve(model):
         times = jnp.asarray(model.times)
         fn = jax.jit(lambda a: solve_history(model.op, times, a, model.control))
         exp = export.export(fn)(jax.ShapeDtypeStruct(times.shape, times.dtype))
-        folder.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:
-            Path(tmp).write_bytes(exp.serialize())
+        try:
+            with atomic_path(path) as tmp:
+                Path(tmp).write_bytes(exp.serialize())
+        except OSError as err:  # a full disk, a read-only cache: the answer all the same
+            log.warning(f"warning: the exported solve could not be cached: {err}")
     return exp.call

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from fullfe.private import user_tag
 from fullfe.profiles import get_profile
 from fullfe.staging import host_tag, remove_stale_staging, staging_folder
 from fullfe.sweep import Task, run_sweep
@@ -128,7 +129,7 @@ def test_worker_env_caps_threads_and_keeps_other_flags(monkeypatch):
     env = worker_env({"XLA_FLAGS": "--xla_dump_to=/tmp/x"})
     assert env["XLA_FLAGS"].split() == ["--xla_dump_to=/tmp/x", *XLA_THREAD_FLAGS]
     assert env["OMP_NUM_THREADS"] == "1"
-    assert env["PENNATE_JAX_CACHE"].endswith(f"pennate-jax-{host_tag()}")
+    assert env["PENNATE_JAX_CACHE"].endswith(f"pennate-jax-{user_tag()}-{host_tag()}")
 
 
 def test_a_local_clusters_workers_share_this_machines_cache(monkeypatch, tmp_path):
