@@ -11,11 +11,23 @@ stdout and what it logs to stderr. Nothing is unpickled. When no process listens
 time in the query's working folder, reloads the model when its file changes, and removes its
 socket when it stops (Ctrl-C, SIGTERM, ``--idle``).
 
+What each end trusts, as ``ssh-agent``'s socket does: the folder must be a real folder (no
+symlink, ``lstat``) of this user with mode 0700, the socket a socket of this user, and each end
+checks the other's uid (``SO_PEERCRED``). A request has at most :data:`MAX_REQUEST` bytes and
+:data:`READ_TIMEOUT` seconds to arrive; each connection is read in its own thread, so a
+silent client never blocks another, and the server stops within :data:`TICK` of SIGTERM. A
+lock file next to the socket lets one server at a time bind it. A model file that changed and
+no longer loads, or a configuration file that changed, makes the server refuse with a clear
+message (restart it) rather than answer from what it loaded before. On the client's side, a
+protocol mismatch, an unusable runtime folder or a socket of another user gives one warning
+line and the query's own answer.
+
 Only the standard library is imported at the top: the client side must stay light.
 """
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import logging
@@ -23,6 +35,9 @@ import os
 import signal
 import socket
 import socketserver
+import stat
+import struct
+import sys
 import tempfile
 import threading
 import time
@@ -30,8 +45,23 @@ import traceback
 from contextlib import contextmanager
 from pathlib import Path
 
-PROTOCOL = 1
-"""The version of the request and answer format, sent with every request."""
+PROTOCOL = 2
+"""The version of the request and answer format, sent with every request and answer (2: the
+answer names it too)."""
+
+MAX_REQUEST = 1 << 20
+"""The most bytes a request may have (a query's arguments are a few hundred)."""
+
+READ_TIMEOUT = 5.0
+"""Seconds a client has to send its request; one that sends nothing is dropped."""
+
+TICK = 0.2
+"""Seconds between the server's checks of its stop flag (SIGTERM, ``--idle``)."""
+
+
+class Unusable(ValueError):
+    """A resident process that a query must not use: another user's socket, a protocol it
+    does not speak, a runtime folder that is not private."""
 
 QUERY_ARGS = ("profile", "csv", "out", "plot", "verify", "no_fallback")
 """The arguments of ``pennate query`` that a request carries."""
@@ -39,17 +69,45 @@ QUERY_ARGS = ("profile", "csv", "out", "plot", "verify", "no_fallback")
 log = logging.getLogger(__name__)
 
 
+def _why_not_private(folder: Path) -> str | None:
+    st = os.lstat(folder)
+    if stat.S_ISLNK(st.st_mode):
+        return "it is a symbolic link"
+    if not stat.S_ISDIR(st.st_mode):
+        return "it is not a folder"
+    if st.st_uid != os.getuid():
+        return f"it is owned by uid {st.st_uid}"
+    if st.st_mode & 0o077:
+        return f"its mode is {stat.S_IMODE(st.st_mode):04o}"
+    return None
+
+
 def runtime_dir() -> Path:
-    """The folder of the sockets, private to this user (mode 0700)."""
+    """The folder of the sockets, private to this user (a real folder of this user, mode
+    0700); :class:`Unusable` naming why not."""
     base = os.environ.get("XDG_RUNTIME_DIR")
     folder = (Path(base) / "pennate" if base else
               Path(tempfile.gettempdir()) / f"pennate-{os.getuid()}")
-    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-    st = folder.stat()
-    if st.st_uid != os.getuid() or st.st_mode & 0o077:
-        raise ValueError(f"'{folder}' must belong to this user and be private to it (mode "
-                         f"0700) to hold a resident process's socket")
+    try:
+        if not os.path.lexists(folder):
+            folder.mkdir(mode=0o700, parents=True)
+        why = _why_not_private(folder)
+    except OSError as err:
+        raise Unusable(f"cannot use '{folder}' for a resident process's socket: {err}") from None
+    if why is not None:
+        raise Unusable(f"'{folder}' must belong to this user and be private to it (mode 0700) "
+                       f"to hold a resident process's socket: {why}")
     return folder
+
+
+def peer_uid(sock: socket.socket) -> int | None:
+    """The uid of the process at the other end of a Unix socket (``SO_PEERCRED``), None
+    where the system does not say."""
+    try:
+        creds = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    except (AttributeError, OSError):
+        return None
+    return struct.unpack("3i", creds)[1]
 
 
 def rom_file_of(args) -> Path:
@@ -66,29 +124,54 @@ def socket_path(rom_file: str | Path, config: str | Path | None) -> Path:
 
 def ask(path: Path, request: dict, timeout: float | None = None) -> dict | None:
     """Send ``request`` to the process listening at ``path``; its answer, or ``None`` when
-    none listens there (no socket, or one left behind by a process that has gone)."""
-    if not path.exists():
+    none listens there (no socket, or one left behind by a process that has gone).
+    :class:`Unusable` when the socket or the process at it is another user's, or when it
+    answers in another protocol."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
         return None
+    if not stat.S_ISSOCK(st.st_mode) or st.st_uid != os.getuid():
+        raise Unusable(f"'{path}' is not a socket of this user")
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
         s.settimeout(timeout)
         try:
             s.connect(str(path))
         except (ConnectionRefusedError, FileNotFoundError):
             return None
+        if peer_uid(s) not in (None, os.getuid()):
+            raise Unusable(f"the process at '{path}' runs as uid {peer_uid(s)}, not as this "
+                           f"user")
         try:
             s.sendall(json.dumps({"protocol": PROTOCOL, **request}).encode() + b"\n")
             s.shutdown(socket.SHUT_WR)
             data = b"".join(iter(lambda: s.recv(1 << 16), b""))
         except (ConnectionResetError, BrokenPipeError):  # it stopped before answering
             return None
-    return json.loads(data) if data else None  # empty: it stopped while answering
+    if not data:  # it stopped while answering
+        return None
+    try:
+        answer = json.loads(data)
+    except ValueError:
+        answer = None
+    if not isinstance(answer, dict) or answer.get("protocol") != PROTOCOL:
+        got = answer.get("protocol") if isinstance(answer, dict) else None
+        raise Unusable(f"the resident process at '{path}' speaks protocol {got!r}, not "
+                       f"{PROTOCOL} (another version of pennate: restart `pennate serve`)")
+    return answer
 
 
 def query_via_resident(args) -> dict | None:
     """``pennate query``'s answer from the resident process serving its model and
-    configuration, or ``None`` when there is none."""
+    configuration, or ``None`` when there is none, or when it cannot be used (one warning
+    line on stderr, then the query answers itself)."""
     request = {"query": {k: getattr(args, k) for k in QUERY_ARGS}, "cwd": os.getcwd()}
-    return ask(socket_path(rom_file_of(args), args.config), request)
+    try:
+        return ask(socket_path(rom_file_of(args), args.config), request)
+    except (Unusable, OSError) as err:
+        print(f"pennate: warning: not using `pennate serve`: {err}; answering here",
+              file=sys.stderr)
+        return None
 
 
 @contextmanager
@@ -115,19 +198,28 @@ def _captured_log():
 
 class Answerer:
     """Answers requests for one reduced-model file and configuration; loads them on
-    creation (and compiles the solve), again when the file changes."""
+    creation (and compiles the solve), again when the file changes. It refuses to answer
+    (status 2, a clear message) once the configuration file has changed, or while the model
+    file has changed and does not load: never from a model it no longer has."""
 
     def __init__(self, rom_file: Path, config: Path | None):
         from fullfe.config import load_config
         from fullfe.model import build_model
 
         self.rom_file = Path(rom_file).resolve()
+        self.config = None if config is None else Path(config).resolve()
+        self.config_signature = self._config_signature()
         self.fom = build_model(load_config(config))
+        self.broken = None
         self._load()
 
     def _signature(self) -> tuple:
         st = self.rom_file.stat()
         return st.st_mtime_ns, st.st_size
+
+    def _config_signature(self) -> str | None:
+        config = getattr(self, "config", None)
+        return None if config is None else hashlib.sha256(config.read_bytes()).hexdigest()
 
     def _load(self) -> None:
         from rom.query import load_query_model
@@ -136,22 +228,43 @@ class Answerer:
         self.loaded = load_query_model(self.fom, self.rom_file)
         self.loaded[0].solve_exported("L_A0.1")  # compiled now, not at the first query
 
+    def _current(self) -> None:
+        """Load the model again if its file changed; a ValueError naming why this server
+        cannot answer (a changed configuration, a model that no longer loads)."""
+        try:
+            config = self._config_signature()
+        except OSError as err:
+            config = f"unreadable: {err}"
+        if config != getattr(self, "config_signature", None):
+            raise ValueError(f"the configuration '{self.config}' changed since `pennate serve` "
+                             f"loaded it: restart `pennate serve` (or query with --local)")
+        if self._signature() != self.signature:
+            log.info(f"{self.rom_file} changed: loading it again")
+            self.broken = None
+            try:
+                self._load()
+            except Exception as err:  # noqa: BLE001  (refused below, until it loads)
+                self.loaded, self.broken = None, f"{type(err).__name__}: {err}"
+        if getattr(self, "broken", None):
+            raise ValueError(f"'{self.rom_file}' changed and does not load ({self.broken}): "
+                             f"this server answers nothing from the model it had; fix or "
+                             f"retrain it, or restart `pennate serve`")
+
     def __call__(self, request: dict) -> dict:
         if request.get("protocol") != PROTOCOL:
-            return {"status": 2, "stdout": [], "stderr": [
+            return {"protocol": PROTOCOL, "status": 2, "stdout": [], "stderr": [
                 f"pennate: error: request format {request.get('protocol')!r}, this server "
                 f"speaks {PROTOCOL}: restart `pennate serve`"]}
         if "query" not in request:  # a ping
-            return {"status": 0, "rom": str(self.rom_file), "pid": os.getpid()}
+            return {"protocol": PROTOCOL, "status": 0, "rom": str(self.rom_file),
+                    "pid": os.getpid()}
         here = os.getcwd()
         with _captured_log() as lines:
             try:
                 os.chdir(request["cwd"])
-                if self._signature() != self.signature:
-                    log.info(f"{self.rom_file} changed: loading it again")
-                    self._load()
+                self._current()
                 status, stdout = self._query(request["query"])
-            except ValueError as err:  # bad input: as the CLI says it
+            except ValueError as err:  # bad input or a stale server: as the CLI says it
                 status, stdout = 2, []
                 lines.append(f"pennate: error: {err}")
             except Exception:  # noqa: BLE001  (reported to the client; the server goes on)
@@ -159,7 +272,8 @@ class Answerer:
                 lines.append(traceback.format_exc())
             finally:
                 os.chdir(here)
-        return {"status": status, "stdout": stdout, "stderr": lines, "pid": os.getpid()}
+        return {"protocol": PROTOCOL, "status": status, "stdout": stdout, "stderr": lines,
+                "pid": os.getpid()}
 
     def _query(self, q: dict) -> tuple[int, list[str]]:
         from rom.query import query
@@ -173,38 +287,67 @@ class Answerer:
 
 
 class _Handler(socketserver.StreamRequestHandler):
+    timeout = READ_TIMEOUT  # on the connection: a silent client is dropped
+
     def handle(self):
         t0 = time.perf_counter()
-        try:
-            request = json.loads(self.rfile.readline())
-        except ValueError:
+        if peer_uid(self.request) not in (None, os.getuid()):
+            log.warning(f"refused a connection from uid {peer_uid(self.request)}")
             return
-        answer = self.server.answer(request)
-        self.wfile.write(json.dumps(answer).encode() + b"\n")
+        try:
+            line = self.rfile.readline(MAX_REQUEST + 1)
+        except OSError:  # nothing within READ_TIMEOUT, or the client went away
+            return
+        if len(line) > MAX_REQUEST:
+            answer = {"protocol": PROTOCOL, "status": 2, "stdout": [], "stderr": [
+                f"pennate: error: a request may have at most {MAX_REQUEST} bytes"]}
+            request = {}
+        else:
+            try:
+                request = json.loads(line)
+            except ValueError:
+                return
+            if not isinstance(request, dict):
+                return
+            with self.server.lock:  # one query at a time (each in its working folder)
+                answer = self.server.answer(request)
+        try:
+            self.wfile.write(json.dumps(answer).encode() + b"\n")
+        except OSError:
+            return
         self.server.last = time.monotonic()
         if "query" in request:
             q = request["query"]
-            log.info(f"query {q['csv'] or q['profile']}: exit status {answer['status']}, "
-                     f"{time.perf_counter() - t0:.2f} s")
+            log.info(f"query {q.get('csv') or q.get('profile')}: exit status "
+                     f"{answer['status']}, {time.perf_counter() - t0:.2f} s")
 
 
-class Server(socketserver.UnixStreamServer):
-    """The socket server: one request at a time, until :meth:`stop` or ``idle`` seconds
-    without a request."""
+class Server(socketserver.ThreadingMixIn, socketserver.UnixStreamServer):
+    """The socket server: each connection read in its own thread, one answer at a time,
+    until :meth:`stop` or ``idle`` seconds without a request. A lock file beside the socket
+    (``<socket>.lock``) is held from before the socket is bound until it is removed: a second
+    server for the same model gives up cleanly instead of taking the socket."""
+
+    daemon_threads = True
 
     def __init__(self, path: Path, answer):
+        self.lock_fd = _lock(path)
         try:
-            alive = ask(path, {}, timeout=10) is not None
-        except TimeoutError:  # busy answering a query
-            alive = True
-        if alive:
-            raise ValueError(f"a resident process already listens at '{path}' for this model: "
-                             f"stop it first")
-        path.unlink(missing_ok=True)  # left behind by one that has gone
-        super().__init__(str(path), _Handler)
+            try:
+                alive = ask(path, {}, timeout=10) is not None
+            except (TimeoutError, Unusable):  # busy answering, or another version's
+                alive = True
+            if alive:
+                raise ValueError(f"a resident process already listens at '{path}' for this "
+                                 f"model: stop it first")
+            path.unlink(missing_ok=True)  # left behind by one that has gone
+            super().__init__(str(path), _Handler)
+        except BaseException:
+            os.close(self.lock_fd)
+            raise
         os.chmod(path, 0o600)
         self.path, self.answer, self.last = path, answer, time.monotonic()
-        self.timeout, self._stop = 0.5, threading.Event()
+        self.timeout, self._stop, self.lock = TICK, threading.Event(), threading.Lock()
 
     def run(self, idle: float = 0.0) -> None:
         try:
@@ -214,11 +357,32 @@ class Server(socketserver.UnixStreamServer):
                     log.info(f"no query for {idle:g} s: stopping")
                     break
         finally:
-            self.server_close()
-            self.path.unlink(missing_ok=True)
+            self.close()
+
+    def close(self) -> None:
+        """Stop listening, remove the socket (ours: we hold the lock), release the lock."""
+        self.server_close()
+        self.path.unlink(missing_ok=True)
+        if self.lock_fd is not None:
+            os.close(self.lock_fd)
+            self.lock_fd = None
 
     def stop(self, *_) -> None:
         self._stop.set()
+
+
+def _lock(path: Path) -> int:
+    """The exclusive lock of the socket ``path`` (an open descriptor), or a ValueError when
+    another server holds it."""
+    lock = path.with_name(path.name + ".lock")
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise ValueError(f"another `pennate serve` is starting or serving this model (it holds "
+                         f"'{lock}'): stop it first") from None
+    return fd
 
 
 def serve(rom_file: Path, config: Path | None, idle: float = 0.0) -> int:
@@ -235,8 +399,7 @@ def serve(rom_file: Path, config: Path | None, idle: float = 0.0) -> int:
     try:
         server.answer = Answerer(rom_file, config)
     except BaseException:
-        server.server_close()
-        path.unlink(missing_ok=True)
+        server.close()
         raise
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, server.stop)
