@@ -130,12 +130,18 @@ def download(session: Session, current: dict | None) -> dict | None:
 
 def verify_step(session: Session, start: bool, current: dict | None) -> tuple:
     """Start (``start``) or poll the FE verification: ``(polling disabled, status view, FE
-    overlay data or None)``."""
+    overlay data or None)``. One at a time (concurrent requests wait their turn): starting one
+    stops the last, and a finished or failed one leaves no process and no folder."""
+    with session.verify_lock:
+        return _verify_step(session, start, current)
+
+
+def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
     if start:
         entry = session.entry((current or {}).get("key"))
         if entry is None:
             return True, "no history to verify yet", None
-        session.close()
+        session.close()  # one FE at a time: a second request stops the first
         session.job = start_verify(session.fom.cfg, entry.profile, entry.key)
         return False, _progress(0, 1, entry.profile.name, "starting the FE"), None
     job = session.job
@@ -146,7 +152,7 @@ def verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         return False, _progress(st.get("step", 0), st.get("steps", 1), job.profile.name,
                                 st["state"]), no_update
     if st["state"] == "failed":
-        session.job = None
+        session.close()  # its process and folder too
         return True, html.Div(f"FE failed: {st.get('error')}", className="error"), None
     fe = job.history()
     rom_h = session.solve(job.profile).solution.history
@@ -163,14 +169,43 @@ def _progress(k: int, n: int, name: str, state: str) -> html.Div:
                      html.Span(f" FE of {name}: {state} {k}/{n}", className="timing")])
 
 
+MAX_BODY = 1 << 20
+"""The largest request body the explorer reads (bytes; the page's requests are a few KiB)."""
+
+
 def build_app(session: Session) -> Dash:
-    """The Dash app of ``session``: the layout and the callbacks wired to it."""
+    """The Dash app of ``session``: the layout and the callbacks wired to it. It answers
+    only requests whose Host header is the loopback address it listens on (against DNS
+    rebinding, as ``jupyter server`` does; :func:`listen` sets the port) and refuses bodies
+    over :data:`MAX_BODY` (413)."""
+    from flask import request
+
     app = Dash(__name__, title="pennate explore", update_title=None, serve_locally=True)
     app.index_string = app.index_string.replace("{%css%}", "{%css%}<style>" + CSS + "</style>")
     app.layout = page_layout(session.duration, int(session.rom.times.size - 1))
+    app.server.config["MAX_CONTENT_LENGTH"] = MAX_BODY
+    hosts = app.server.config.setdefault("PENNATE_HOSTS", set())
+
+    @app.server.before_request
+    def _loopback_only():
+        if request.host not in hosts:
+            return f"Host {request.host!r} is not this explorer's address", 403
+        return None
+
     _wire_views(app, session)
     _wire_actions(app, session)
     return app
+
+
+def listen(app: Dash, port: int = 0):
+    """A threaded WSGI server of ``app`` bound to 127.0.0.1:``port`` (0: a free one), whose
+    loopback names with that port are the only Host headers the app answers."""
+    from werkzeug.serving import make_server
+
+    server = make_server("127.0.0.1", port, app.server, threaded=True)
+    app.server.config["PENNATE_HOSTS"].update(
+        f"{h}:{server.port}" for h in ("127.0.0.1", "localhost", "[::1]"))
+    return server
 
 
 PARAM = {"type": "param", "family": ALL, "key": ALL}
@@ -251,9 +286,7 @@ def warm(session: Session) -> float:
 def serve_in_thread(app: Dash, port: int = 0):
     """A threaded WSGI server of ``app`` on 127.0.0.1 (``port`` 0: a free one), serving in a
     daemon thread: ``server.port``, ``server.shutdown()``."""
-    from werkzeug.serving import make_server
-
-    server = make_server("127.0.0.1", port, app.server, threaded=True)
+    server = listen(app, port)
     threading.Thread(target=server.serve_forever, daemon=True, name="explore-server").start()
     return server
 
@@ -272,10 +305,8 @@ def explore(rom_file: str | Path, port: int = 8050, on_ready=None) -> int:
              f"it (JIT compilation, cached on disk for the next start)...")
     took = warm(session)
     app = build_app(session)
-    from werkzeug.serving import make_server
-
     logging.getLogger("werkzeug").setLevel(logging.WARNING)  # not a line per request
-    server = make_server("127.0.0.1", port, app.server, threaded=True)
+    server = listen(app, port)
     log.info(f"explore: ready after {took:.1f} s at http://127.0.0.1:{server.port}/ "
              f"(Ctrl-C stops)")
     if on_ready is not None:

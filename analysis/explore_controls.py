@@ -105,6 +105,9 @@ def profile_from_controls(source: str, preset: str | None, family: str | None,
             raise ValueError(f"seed: {seed!r} must be a whole number")
         return get_profile(f"random:seed={int(s)}", duration=duration)
     if source == "free":
+        if len(ts) > MAX_POINTS or len(As) > MAX_POINTS:
+            raise ValueError(f"the table may have at most {MAX_POINTS} points, got "
+                             f"{max(len(ts), len(As))}")
         return points_profile(ts, As, duration)
     raise ValueError(f"unknown source {source!r}; allowed: {', '.join(SOURCES)}")
 

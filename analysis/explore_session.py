@@ -52,6 +52,7 @@ class Session:
         self.duration = float(rom.times[-1] - rom.times[0])
         self.lock = threading.Lock()  # around solves: one compiled solve, many threads
         self.fields_lock = threading.Lock()  # a map does not hold up the next solve
+        self.verify_lock = threading.Lock()  # one FE verification at a time
         self.cache: OrderedDict[str, Entry] = OrderedDict()
         self.cache_size = cache_size
         self.job: VerifyJob | None = None

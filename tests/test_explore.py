@@ -309,3 +309,89 @@ def test_cli_says_how_to_make_a_model(tmp_path, capsys):
     assert main(["explore", "--rom", str(tmp_path / "none.npz")]) == 2
     err = capsys.readouterr().err
     assert "pennate rom train --from OUT" in err and "pennate explore --rom" in err
+
+
+def _request(url, body=None, host=None, timeout=30):
+    """Status and body of a GET (or a POST of ``body`` bytes) with the Host header ``host``."""
+    import urllib.error
+
+    req = urllib.request.Request(url, body, {"Content-Type": "application/json"})
+    if host is not None:
+        req.add_unredirected_header("Host", host)
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as err:
+        return err.code, err.read()
+
+
+def test_only_loopback_hosts_and_bounded_requests_are_answered(session):
+    """DNS rebinding: a page of another site whose name resolves to 127.0.0.1 sends its own
+    Host; the explorer answers only its loopback names with its port. A body over 1 MiB is
+    refused (413), and the table's point limit holds on the server too."""
+    from analysis.explore import MAX_BODY
+    from analysis.explore_controls import MAX_POINTS
+
+    app = build_app(session)
+    server = serve_in_thread(app)
+    url = f"http://127.0.0.1:{server.port}/"
+    try:
+        for host in (f"evil.example:{server.port}", "127.0.0.1:1", "localhost"):
+            status, text = _request(url, host=host)
+            assert status == 403 and b"is not this explorer's address" in text, host
+        for host in (f"127.0.0.1:{server.port}", f"localhost:{server.port}"):
+            assert _request(url, host=host)[0] == 200, host
+        status, _ = _request(url + "_dash-update-component", b"{" + b" " * MAX_BODY + b"}")
+        assert status == 413
+        n = MAX_POINTS + 6
+        ts = list(np.linspace(0, session.duration, n))
+        many = _post(url, _main_body(app, ts, [0.1] * n))
+        assert (f"at most {MAX_POINTS} points, got {n}"
+                in many["response"]["profile-error"]["children"])
+    finally:
+        server.shutdown()
+
+
+def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatch, tmp_path):
+    """Two "verify" requests at once: the first FE is stopped when the second starts (one at
+    a time, under a lock), and a failed one is cleaned up: no process, no folder left."""
+    import analysis.explore as explore_mod
+
+    current = update_views(session, *controls(source="preset"))["current"]
+    started = []
+
+    class Job:
+        def __init__(self, n):
+            self.folder = tmp_path / f"verify-{n}"
+            self.folder.mkdir()
+            self.alive, self.profile, self.key = True, None, None
+
+        def stop(self):
+            self.alive = False
+            import shutil
+
+            shutil.rmtree(self.folder)
+
+        def status(self):
+            return {"state": "failed", "error": "stopped here"}
+
+    def slow_start(cfg, profile, key):
+        time.sleep(0.3)  # spawning takes a while: two requests overlap
+        job = Job(len(started))
+        job.profile, job.key = profile, key
+        started.append(job)
+        return job
+
+    monkeypatch.setattr(explore_mod, "start_verify", slow_start)
+    session.close()
+    threads = [threading.Thread(target=verify_step, args=(session, True, current))
+               for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=10)
+    assert len(started) == 2 and [j.alive for j in started] == [False, True]
+    assert session.job is started[1] and not started[0].folder.exists()
+    disabled, status, fe = verify_step(session, False, current)  # it failed: cleaned up
+    assert disabled and fe is None and "FE failed" in str(status)
+    assert session.job is None and not started[1].alive and not started[1].folder.exists()
