@@ -16,18 +16,78 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 
+def umask() -> int:
+    """This process's umask (read without changing it where the system says it)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (not thread-safe, hence last)
+    os.umask(mask)
+    return mask
+
+
+def fsync_path(path: Path) -> None:
+    """Flush a file's data, or a folder's entries, to the disk."""
+    flags = os.O_RDONLY | (os.O_DIRECTORY if os.path.isdir(path) else 0)
+    fd = os.open(path, flags)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_tree(folder: Path) -> None:
+    """:func:`fsync_path` of every folder under ``folder`` and of ``folder`` (its files are
+    flushed as they are written, by :func:`atomic_path`)."""
+    for root, _, _ in os.walk(folder, topdown=False):
+        fsync_path(Path(root))
+
+
+def exchange(a: Path, b: Path) -> None:
+    """Swap the folders ``a`` and ``b`` in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so
+    that ``b`` is never missing; where the system cannot, ``b`` is moved aside to ``a``'s name
+    first (a moment without ``b``, never without a complete copy on the disk)."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+        swap = libc.renameat2
+    except (OSError, AttributeError):
+        swap = None
+    if swap is not None:
+        at_fdcwd, rename_exchange = -100, 2
+        if swap(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+            return
+    aside = Path(f"{a}.aside")
+    os.rename(b, aside)
+    os.rename(a, b)
+    os.rename(aside, a)
+
+
 @contextmanager
 def atomic_path(path: Path):
     """Yield a temporary path next to ``path`` (hidden, same extension, so writers that go by
-    the extension still work); rename it onto ``path`` only on success."""
+    the extension still work); on success flush it to the disk, give it the mode the umask
+    allows (0666 less the umask, as ``open`` would) and rename it onto ``path``, then flush
+    the folder's entry (but in a staging folder, ``.tmp-*``, whose entries are flushed once
+    when it is complete: :func:`fsync_tree`): after a crash ``path`` is either the old file or
+    the whole new one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=f"-{path.name}", dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; outputs are for people to read
+        fsync_path(Path(tmp))
+        os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes it private; outputs are for people
         os.replace(tmp, path)
+        if not any(part.startswith(".tmp-") for part in path.parent.parts):
+            fsync_path(path.parent)  # (a staging folder's entries are flushed when it is done)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

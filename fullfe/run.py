@@ -22,7 +22,18 @@ import numpy as np
 from . import __version__
 from .assembly import quad_geometry
 from .history import QUANTITIES, ROI_NAMES, History, roi_column
-from .io import read_json, write_columns, write_json, write_npz, write_pvd, write_vtu
+from .io import (
+    exchange,
+    fsync_path,
+    fsync_tree,
+    read_json,
+    umask,
+    write_columns,
+    write_json,
+    write_npz,
+    write_pvd,
+    write_vtu,
+)
 from .model import MuscleModel
 from .outputs import build_sampler, element_means, point_quantities
 from .profiles import Profile
@@ -228,15 +239,20 @@ def write_profile(folder: Path, model, rec: Recorder, times, summary: dict,
     stage = staging_folder(folder)
     if stage.exists():
         shutil.rmtree(stage)
-    stage.mkdir(parents=True)
+    stage.mkdir(parents=True, mode=0o777 & ~umask())
     try:
         _write_files(stage, model, rec, times, summary, check_outputs(outputs))
+        fsync_tree(stage)  # complete on the disk before it is complete by name
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
-    if folder.exists():
-        shutil.rmtree(folder)
-    os.rename(stage, folder)
+    if folder.exists():  # the old result stays in place until the new one is
+        exchange(stage, folder)
+        fsync_path(folder.parent)
+        shutil.rmtree(stage, ignore_errors=True)
+    else:
+        os.rename(stage, folder)
+        fsync_path(folder.parent)
 
 
 def _write_files(stage: Path, model, rec: Recorder, times, summary: dict,

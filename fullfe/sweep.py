@@ -105,7 +105,7 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
     from .model import build_model
     from .run import check_outputs
 
-    build_model(cfg)
+    model = build_model(cfg)
     outputs = check_outputs(outputs)  # None: all, and a folder with fewer is not complete
     out = Path(out)
     remove_stale_staging(out / "fe")  # this host's staging folders of a killed run
@@ -113,6 +113,7 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
     if done:
         log.info(f"skipping {len(done)} complete profile(s) with config {config_hash(cfg)}: "
                  f"{', '.join(done)}")
+    check_free_space(out, len(todo) * profile_bytes(model, outputs))
     failures = []
     tasks = [Task(cfg, p, str(out), outputs) for p in todo]
     with Progress(len(todo), "FE sweep", unit="profile") as bar:
@@ -121,6 +122,34 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
             bar.advance(result_line(res))
     write_summary(out)
     return failures
+
+
+BYTES_PER_ELEMENT_STEP = {"lines": 32, "snapshots": 52, "vtu": 86}
+"""What each optional output takes on the disk, per element and time instant (measured on the
+default model: 768 elements, 101 instants, 2.4, 3.9 and 6.5 MB), with a margin."""
+
+
+def profile_bytes(model, outputs) -> int:
+    """About how many bytes one profile's folder takes with the optional ``outputs``
+    (:func:`fullfe.run.check_outputs`' tuple), with a margin of 1.5."""
+    instants, elements = model.times().size, model.mesh.t.shape[1]
+    per_instant = 600 + elements * sum(BYTES_PER_ELEMENT_STEP.get(o, 0) for o in outputs)
+    return int(1.5 * instants * per_instant)
+
+
+def check_free_space(out: Path, need: int) -> None:
+    """A clear error when the disk of ``out`` has less than ``need`` bytes free (before any
+    profile runs its FE, rather than when each one writes)."""
+    import shutil
+
+    where = Path(out)
+    while not where.exists():
+        where = where.parent
+    free = shutil.disk_usage(where).free
+    if free < need:
+        raise ValueError(f"not enough free space for the sweep under '{out}': "
+                         f"{free / 2**20:.0f} MiB free, about {need / 2**20:.0f} MiB needed "
+                         f"(fewer profiles, or --outputs none, need less)")
 
 
 def result_line(res: dict) -> str:

@@ -171,3 +171,78 @@ def test_profile_duration_must_match_the_model(cfg):
 
     with pytest.raises(ValueError, match="duration=1.0"):
         run_profile(build_model(cfg), get_profile("L_A0.5", duration=2.0))
+
+
+def _tree(folder):
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+def test_a_rerun_keeps_the_old_result_until_the_new_one_is_in_place(cfg, tmp_path,
+                                                                    monkeypatch):
+    """A profile run again (here: its meta.json edited, so not complete) whose new folder
+    fails to go into place: the old folder is still there, whole; and when it goes into
+    place, every file and folder was flushed to the disk first (a crash leaves no complete
+    meta.json beside empty data)."""
+    import os
+
+    import fullfe.io
+    import fullfe.run as run
+
+    run_sweep([get_profile("L_A0.1")], cfg, tmp_path, jobs=1)
+    folder = tmp_path / "fe" / "L_A0.1"
+    (folder / "meta.json").write_text("{}")  # not complete: it will be run again
+    before = _tree(folder)
+
+    def crash(*a, **k):
+        raise KeyboardInterrupt  # killed as the new folder goes into place
+
+    monkeypatch.setattr(run, "exchange", crash, raising=False)
+    monkeypatch.setattr(os, "rename", crash)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep([get_profile("L_A0.1")], cfg, tmp_path, jobs=1)
+    assert _tree(folder) == before
+    monkeypatch.undo()
+    flushed = []
+    real = fullfe.io.fsync_path
+    monkeypatch.setattr(fullfe.io, "fsync_path", lambda p: (flushed.append(str(p)), real(p)))
+    monkeypatch.setattr(run, "fsync_path", fullfe.io.fsync_path)
+    run_sweep([get_profile("L_A0.1")], cfg, tmp_path, jobs=1)
+    assert json.loads((folder / "meta.json").read_text())["profile"]["name"] == "L_A0.1"
+    names = {os.path.basename(p) for p in flushed}
+    files = [p for p in folder.rglob("*") if p.is_file()]
+    assert files and all(any(n.endswith(f.name) for n in names) for f in files)
+    assert str(tmp_path / "fe") in flushed  # the folder's new entry
+    assert not list((tmp_path / "fe").glob(".tmp-*"))
+
+
+def test_outputs_respect_the_umask(cfg, tmp_path):
+    import os
+    import stat
+
+    from fullfe.io import write_json
+
+    old = os.umask(0o077)
+    try:
+        write_json(tmp_path / "private.json", {"a": 1})
+        run_sweep([get_profile("L_A0.1")], cfg, tmp_path, jobs=1, outputs=())
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "private.json").stat().st_mode) == 0o600
+    assert stat.S_IMODE((tmp_path / "fe" / "L_A0.1" / "meta.json").stat().st_mode) == 0o600
+    assert stat.S_IMODE((tmp_path / "fe" / "L_A0.1").stat().st_mode) == 0o700
+
+
+def test_a_full_disk_is_a_clear_error_before_any_fe_runs(cfg, tmp_path, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    import fullfe.run as run
+
+    ran = []
+    monkeypatch.setattr(run, "run_profile", lambda *a, **k: ran.append(1))
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9 - 10**5, 10**5))
+    with pytest.raises(ValueError, match=r"not enough free space .* 0 MiB free, about \d+ MiB"):
+        run_sweep([get_profile("L_A0.1"), get_profile("L_A0.3")], cfg, tmp_path, jobs=1)
+    assert ran == []
