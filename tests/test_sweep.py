@@ -246,3 +246,51 @@ def test_a_full_disk_is_a_clear_error_before_any_fe_runs(cfg, tmp_path, monkeypa
     with pytest.raises(ValueError, match=r"not enough free space .* 0 MiB free, about \d+ MiB"):
         run_sweep([get_profile("L_A0.1"), get_profile("L_A0.3")], cfg, tmp_path, jobs=1)
     assert ran == []
+
+
+def _without_wall_times(path):
+    """A file's content for comparison: JSON without its wall times, the summary CSV
+    without its wall-time column, anything else as bytes."""
+    if path.suffix == ".json":
+        data = json.loads(path.read_text())
+        return {k: v for k, v in data.items() if "wall" not in k}
+    if path.name == "summary.csv":
+        rows = list(csv.reader(path.read_text().splitlines()))
+        keep = [i for i, h in enumerate(rows[0]) if "wall" not in h]
+        return [[r[i] for i in keep] for r in rows]
+    return path.read_bytes()
+
+
+def test_a_sweep_killed_mid_run_resumes_to_the_same_files(cfg, tmp_path):
+    """`pennate fe` killed with SIGKILL at a random point after its first profile was
+    written, then run again: every file equals an uninterrupted run's (wall times apart),
+    and no staging folder is left."""
+    import os
+    import random
+    import signal
+    import time
+
+    names = ["L_A0.1", "NL5_A0.5", "NL10_A0.3"]
+    whole = tmp_path / "whole"
+    run_sweep([get_profile(n) for n in names], cfg, whole, jobs=1)
+    toml = tmp_path / "coarse.toml"
+    toml.write_text("[mesh]\n" + "".join(f"{k} = {v}\n" for k, v in cfg["mesh"].items())
+                    + f"[time]\nsteps = {STEPS}\n")
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "analysis.cli", "fe", "--config", str(toml), "--profiles",
+           ",".join(names), "--jobs", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 240
+    while not (out / "fe" / names[0] / "meta.json").exists() and proc.poll() is None \
+            and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(random.Random(os.getpid()).uniform(0.0, 0.3))  # somewhere in what follows
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    a = {p.relative_to(whole): p for p in (whole / "fe").rglob("*") if p.is_file()}
+    b = {p.relative_to(out): p for p in (out / "fe").rglob("*") if p.is_file()}
+    assert sorted(a) == sorted(b)
+    for rel, p in a.items():
+        assert _without_wall_times(p) == _without_wall_times(b[rel]), rel
+    assert not [p for p in (out / "fe").rglob(".*")]
