@@ -136,7 +136,8 @@ MIN_CALIBRATION = 6
 
 def _predict_all(out: Path, model, snaps: dict, training: list[str], path: Path):
     """The default model's prediction of every profile with FE results (skipped when up to
-    date): ``(errors by profile, wall time of this process's first solve or None)``."""
+    date): ``(errors by profile, (profile, wall time) of this process's first solve or
+    None)``."""
     rid, info = file_id(path), read_meta(path)
     errors, first = {}, None
     with Progress(len(snaps), "reduced model") as bar:
@@ -144,7 +145,7 @@ def _predict_all(out: Path, model, snaps: dict, training: list[str], path: Path)
             folder = out / "rom" / name
             if not _up_to_date(folder, "rom_id", rid):
                 sol = _solve(model, name)
-                first = sol.wall_s if first is None else first
+                first = (name, sol.wall_s) if first is None else first
                 write_prediction(folder, sol.history, {
                     "profile": {"name": name}, "held_out": name not in training,
                     "estimate": None if sol.estimate is None else sol.estimate.as_dict(),
@@ -170,8 +171,10 @@ def _worst(errors: dict, names) -> dict | None:
 
 def _speed(out: Path, fom, model, names, rid: str, first: float | None) -> dict:
     """FE and reduced model on the same profile, one after the other in this process;
-    ``first``: the wall time of this process's first reduced solve (compilation or loading
-    it from the disk cache, plus the solve)."""
+    ``first``: ``(profile, wall time)`` of this process's first reduced solve (compilation or
+    loading it from the disk cache, plus the solve): ``compile_s`` is that wall time less the
+    best of two warm solves of the same profile, 0 where the solve was compiled before in this
+    process (the difference is then noise around zero)."""
     dest = out / "rom" / "speed.json"
     old = read_json(dest) or {}
     if old.get("rom_id") == rid:
@@ -182,11 +185,18 @@ def _speed(out: Path, fom, model, names, rid: str, first: float | None) -> dict:
     rom_s = min(model.solve(name).wall_s for _ in range(3))
     speed = {"profile": name, "fe_s": float(fe_s), "rom_s": float(rom_s),
              "speedup": float(fe_s / rom_s), "rom_id": rid,
-             "compile_s": None if first is None else float(first - rom_s)}
+             "compile_s": None if first is None else compile_seconds(model, *first)}
     write_json(dest, speed)
     log.info(f"  FE {fe_s:.2f} s, reduced {rom_s * 1e3:.0f} ms per profile: "
              f"{speed['speedup']:.0f}x")
     return speed
+
+
+def compile_seconds(model, name: str, first_s: float) -> float:
+    """What compiling (or loading the compiled solve) added to the first solve of ``name``,
+    which took ``first_s``: that less the best of two warm solves of it, never below 0."""
+    warm = min(model.solve(name).wall_s for _ in range(2))
+    return max(0.0, float(first_s - warm))
 
 
 def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str]

@@ -55,6 +55,7 @@ def test_reduced_model_outputs(out):
         assert set(fold["training"]) >= {"L_A0.5", "NL10_A0.5", "NL10_A0.1"} - {name}
     speed = json.loads((rom / "speed.json").read_text())
     assert speed["fe_s"] > 0 and speed["rom_s"] > 0
+    assert speed["compile_s"] is not None and speed["compile_s"] >= 0
     with open(out / "report" / "rom_errors.csv") as f:
         rows = list(csv.DictReader(f))
     force = [r for r in rows if r["quantity"] == "force" and r["set"] == "rom"]

@@ -158,3 +158,17 @@ def test_step_costs_time_and_count_each_piece_at_the_models_points(trained):
     assert c["steps"] >= model.times.size and c["evaluations"] >= c["steps"]
     assert 1 <= c["tangents"] <= c["evaluations"]
     assert c["floor_ms"] > 0 and c["pieces_ms"] > 0
+
+
+def test_compile_seconds_are_the_first_solve_less_a_warm_one_never_negative():
+    """speed.json's compile_s: the first solve less the best warm solve of the same profile;
+    a program compiled before in the process gives noise around 0, reported as 0."""
+    from types import SimpleNamespace
+
+    from rom.evaluate import compile_seconds
+
+    walls = iter([0.30, 0.25])
+    model = SimpleNamespace(solve=lambda name: SimpleNamespace(wall_s=next(walls)))
+    assert compile_seconds(model, "L_A0.1", 5.25) == 5.0
+    walls = iter([0.30, 0.31])
+    assert compile_seconds(model, "L_A0.1", 0.29) == 0.0
