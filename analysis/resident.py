@@ -70,6 +70,10 @@ log = logging.getLogger(__name__)
 
 
 def _why_not_private(folder: Path) -> str | None:
+    """Why ``folder`` may not hold the sockets. Like :func:`fullfe.private.unsafe`, but
+    stricter (no group or other bit at all: the socket names are private too) and repeated
+    here because the query's client must not import ``fullfe`` (a test holds it to the
+    standard library)."""
     st = os.lstat(folder)
     if stat.S_ISLNK(st.st_mode):
         return "it is a symbolic link"
@@ -139,9 +143,9 @@ def ask(path: Path, request: dict, timeout: float | None = None) -> dict | None:
             s.connect(str(path))
         except (ConnectionRefusedError, FileNotFoundError):
             return None
-        if peer_uid(s) not in (None, os.getuid()):
-            raise Unusable(f"the process at '{path}' runs as uid {peer_uid(s)}, not as this "
-                           f"user")
+        uid = peer_uid(s)
+        if uid not in (None, os.getuid()):
+            raise Unusable(f"the process at '{path}' runs as uid {uid}, not as this user")
         try:
             s.sendall(json.dumps({"protocol": PROTOCOL, **request}).encode() + b"\n")
             s.shutdown(socket.SHUT_WR)
@@ -291,8 +295,9 @@ class _Handler(socketserver.StreamRequestHandler):
 
     def handle(self):
         t0 = time.perf_counter()
-        if peer_uid(self.request) not in (None, os.getuid()):
-            log.warning(f"refused a connection from uid {peer_uid(self.request)}")
+        uid = peer_uid(self.request)
+        if uid not in (None, os.getuid()):
+            log.warning(f"refused a connection from uid {uid}")
             return
         try:
             line = self.rfile.readline(MAX_REQUEST + 1)

@@ -4,6 +4,7 @@ written atomically (to a temporary name in the same folder, then renamed)."""
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import re
@@ -47,18 +48,23 @@ def fsync_tree(folder: Path) -> None:
         fsync_path(Path(root))
 
 
-def exchange(a: Path, b: Path) -> None:
-    """Swap the folders ``a`` and ``b`` in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so
-    that ``b`` is never missing; where the system cannot, ``b`` is moved aside to ``a``'s name
-    first (a moment without ``b``, never without a complete copy on the disk)."""
+@functools.cache
+def _renameat2():
+    """libc's ``renameat2`` (looked up once: ``find_library`` runs ``ldconfig``), or None."""
     import ctypes
     import ctypes.util
 
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
-        swap = libc.renameat2
+        return ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).renameat2
     except (OSError, AttributeError):
-        swap = None
+        return None
+
+
+def exchange(a: Path, b: Path) -> None:
+    """Swap the folders ``a`` and ``b`` in one step (Linux ``renameat2(RENAME_EXCHANGE)``), so
+    that ``b`` is never missing; where the system cannot, ``b`` is moved aside to ``a``'s name
+    first (a moment without ``b``, never without a complete copy on the disk)."""
+    swap = _renameat2()
     if swap is not None:
         at_fdcwd, rename_exchange = -100, 2
         if swap(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
