@@ -341,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="out", help="rom: the output folder with OUT/rom/rom.npz")
     b.add_argument("--batch", type=int, default=1000, help="rom: random profiles in the batch")
     b.add_argument("--validate", action="store_true",
-                   help="rom: also measure the trust on the validation set (40 FE runs)")
+                   help="rom: also measure the trust on the validation set (44 FE runs)")
     b.add_argument("--config", default=None, help="rom: the configuration of the ROM")
     b.add_argument("--elements", type=int, default=2000, help="approximate number of elements")
     b.add_argument("--repeats", type=int, default=20, help="timing repeats")

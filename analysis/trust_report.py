@@ -56,7 +56,7 @@ def trust_section(out: Path, dest: Path, figures: bool = True) -> list[str]:
     md = ["### 4.7 Trust: the error estimates on histories the model was not trained on", ""]
     if found is None:
         return [*md, "No validation in this output folder: `pennate bench rom --validate "
-                "--out OUT` runs it (40 FE runs).", ""]
+                "--out OUT` runs it (44 FE runs).", ""]
     s, rows = found
     md += ["| histories | converged | within the targets | flagged (not trusted) | misses "
            "(outside, trusted) | flagged though within |", "|---|---|---|---|---|---|",
@@ -65,6 +65,13 @@ def trust_section(out: Path, dest: Path, figures: bool = True) -> list[str]:
            f"({s['false_alarm_share']:.0%} of those within) |", "",
            "Goals: ≥ 95 % within the targets, no misses, at most 25 % of the within-target "
            "answers flagged. A flagged answer goes to the FE in `pennate query`.", ""]
+    if "bounds" in s:
+        md += ["| group | histories | bound ≥ true error (coverage) | median bound / error "
+               "(effectivity) | largest |", "|---|---|---|---|---|",
+               *(f"| {g} | {b['histories']} | {b['coverage']:.0%} | "
+                 f"{b['median_effectivity']:.2f} | {b['max_effectivity']:.3g} |"
+                 for g, b in s["bounds"].items()),
+               "", "Goals: coverage ≥ 95 % in every group, median effectivity ≤ 10.", ""]
     if figures and rows:
         paths = save(fig19_trust(rows), Path(dest) / "fig19")
         md += [f"![fig19]({paths[0].name})", ""]

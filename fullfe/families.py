@@ -15,6 +15,8 @@ family          parameters (defaults)              history
 ``risefall``    A0, peak (0.5)                     up to A0 at ``peak``, back to 0 at 1
 ``pulses``      A0, n (3), duty (0.5), edge (0.05) n pulses, ``duty`` of their period wide,
                                                    rising and falling over ``edge``
+``sine``        A0, f (3)                          :math:`A_0(1 - \cos 2\pi f\bar t)/2`: ``f``
+                                                   cycles over T (oscillating)
 ``random``      seed                               see :func:`random_knots`
 ==============  =================================  ==========================================
 
@@ -49,6 +51,7 @@ FAMILIES: dict[str, dict[str, Param]] = {
     "risefall": {"A0": A0_RANGE, "peak": Param(0.5, 0.05, 0.95)},
     "pulses": {"A0": A0_RANGE, "n": Param(3.0, 1.0, 8.0), "duty": Param(0.5, 0.2, 0.8),
                "edge": Param(0.05, 0.03, 0.2)},
+    "sine": {"A0": A0_RANGE, "f": Param(3.0, 0.5, 20.0)},
     "random": {"seed": Param(None, 0.0, 2.0**31 - 1)},
 }
 """Family -> parameter -> :class:`Param` (what specs, CLIs and sliders may set)."""
@@ -118,6 +121,8 @@ def shape(family: str, p: dict[str, float], s: np.ndarray) -> np.ndarray:
         width = p["duty"] * period
         edge = min(p["edge"], 0.5 * width)  # rise and fall within the pulse
         return p["A0"] * smoothstep(x / edge) * (1.0 - smoothstep((x - width + edge) / edge))
+    if family == "sine":
+        return p["A0"] * 0.5 * (1.0 - np.cos(2.0 * np.pi * p["f"] * np.clip(s, 0.0, 1.0)))
     if family == "random":
         t, a = random_knots(int(p["seed"]))
         return knots_shape(t, a, s)

@@ -102,7 +102,17 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
         print(f"\nvalidation: {v['within']} of {v['histories']} within the targets "
               f"({v['within_share']:.0%}); {v['misses']} misses; {v['false_alarms']} flagged "
               f"within the targets ({v['false_alarm_share']:.0%}); {v['flagged']} flagged")
+        print_bounds(v["bounds"])
     return res
+
+
+def print_bounds(b: dict) -> None:
+    """The validation's coverage and effectivity per group (stdout)."""
+    print(f"{'group':<8} {'histories':>9} {'coverage':>9} {'median bound/error':>19} "
+          f"{'largest':>9}   targets: coverage >= 95 %, median <= 10")
+    for g, v in b.items():
+        print(f"{g:<8} {v['histories']:>9} {v['coverage']:>9.0%} "
+              f"{v['median_effectivity']:>19.2f} {v['max_effectivity']:>9.3g}", flush=True)
 
 
 def _batch(model, n: int, fe_s: float, table: Table) -> dict:

@@ -27,7 +27,7 @@ from fullfe.model import build_model
 from fullfe.profiles import PROFILE_NAMES
 from fullfe.progress import Progress
 
-from .calibration import ErrorModel
+from .calibration import MIN_HISTORIES, ErrorModel
 from .errors import TARGETS, output_errors, summary
 from .greedy import BUCKET, add_pair, calibration_runs, greedy
 from .io import load_reductor, read_meta, save_reductor
@@ -116,22 +116,18 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
     for name, snap in snaps.items():
         if name not in settings.training:
             add_pair(state, model.solve(name), snap, name)
-    if len(state.X) >= MIN_CALIBRATION:
+    if len(state.X) >= MIN_HISTORIES:
         reductor.error_model = ErrorModel.fit(np.stack(state.X), np.stack(state.E))
-        meta["calibration"] = {"histories": state.names, "z": dict(zip(
-            GROUPS, reductor.error_model.z.tolist(), strict=True))}
+        meta["calibration"] = {"histories": state.names, "delta_log10": dict(zip(
+            GROUPS, reductor.error_model.delta.tolist(), strict=True))}
     else:
         reductor.error_model = None
         log.warning(f"only {len(state.X)} histories to calibrate the error model on (at least "
-                    f"{MIN_CALIBRATION}): no error estimates, every answer will be untrusted")
+                    f"{MIN_HISTORIES}): no error estimates, every answer will be untrusted")
     path.parent.mkdir(parents=True, exist_ok=True)
     save_reductor(path, reductor, settings_key=key, **meta)
     log.info(f"error model calibrated on {len(state.names)} histories the model was not "
              f"trained on; saved {path}")
-
-
-MIN_CALIBRATION = 6
-"""The fewest (indicator, true error) pairs the error model is fitted on."""
 
 
 def _predict_all(out: Path, model, snaps: dict, training: list[str], path: Path):

@@ -32,7 +32,7 @@ from fullfe.profiles import get_profile
 from fullfe.progress import Progress
 from fullfe.sweep import run_sweep
 
-from .calibration import ErrorModel
+from .calibration import MIN_HISTORIES, ErrorModel
 from .errors import output_errors, summary
 from .indicator import vector
 from .reductor import point_sizes
@@ -56,6 +56,10 @@ FAMILY_VALIDATION = (
     "rhr:A0=0.6,ramp=0.25,hold=0.35,release=0.25", "risefall:A0=0.6,peak=0.5",
     "risefall:A0=1.0,peak=0.25", "pulses:A0=0.5,n=3", "pulses:A0=0.25,n=5,duty=0.4")
 """The named families' validation histories (other parameter values than the candidates)."""
+BEYOND_VALIDATION = ("sine:A0=0.4,f=2", "sine:A0=0.8,f=4", "sine:A0=0.3,f=8",
+                     "sine:A0=0.6,f=12")
+"""Validation histories of a family no candidate comes from, oscillating (slow to fast: the
+faster ones beyond the training's reversals or rate)."""
 BUCKET = 32
 """The iterations' point sets are padded to a multiple of this: they share compilations."""
 HEADROOM = 1.25
@@ -75,11 +79,13 @@ def candidate_specs(n: int) -> list[str]:
     return fam + [f"random:seed={CANDIDATE_SEEDS + i}" for i in range(n - len(fam))]
 
 
-def validation_specs(n: int = 40) -> list[str]:
+def validation_specs(n: int = 40, beyond: bool = False) -> list[str]:
     """``n`` validation histories, none a candidate: the named families' own, then random
-    histories with seeds 1, 2, ..."""
+    histories with seeds 1, 2, ...; ``beyond``: and the oscillating ones of a family the
+    candidates do not include (:data:`BEYOND_VALIDATION`)."""
     fam = list(FAMILY_VALIDATION[:n])
-    return fam + [f"random:seed={VALIDATION_SEEDS + i}" for i in range(n - len(fam))]
+    out = fam + [f"random:seed={VALIDATION_SEEDS + i}" for i in range(n - len(fam))]
+    return out + list(BEYOND_VALIDATION) * beyond
 
 
 @dataclass
@@ -126,8 +132,9 @@ def _score(sol, model: ErrorModel | None) -> float:
 
 
 def error_model(state: GreedyState) -> ErrorModel | None:
-    """The error model of the calibration pairs so far (None with fewer than 4)."""
-    if len(state.X) < 4:
+    """The error model of the calibration pairs so far (None with fewer than
+    :data:`~rom.calibration.MIN_HISTORIES`)."""
+    if len(state.X) < MIN_HISTORIES:
         return None
     return ErrorModel.fit(np.stack(state.X), np.stack(state.E))
 

@@ -128,6 +128,9 @@ def load_reductor(path: str | Path, fom: MuscleModel) -> GalerkinReductor:
 
     red = GalerkinReductor(fom, data["basis"], data["weights"], indicator)
     red.error_model = ErrorModel.from_arrays(data) if hashed else None
+    if hashed and red.error_model is None and "cal_X" in data:
+        log.warning(f"warning: '{path}' holds an older kind of error model: no answer from it "
+                    f"is trusted; retrain it (pennate rom train)")
     red.envelope = meta.get("envelope", {})
     return red
 

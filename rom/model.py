@@ -16,6 +16,7 @@ from fullfe.history import QUANTITIES, History, roi_column
 from fullfe.outputs import point_quantities
 from fullfe.profiles import get_profile
 
+from .envelope import beyond
 from .indicator import features, vector
 from .newton import NewtonControl
 from .operator import CubatureOperator
@@ -184,10 +185,13 @@ class ReducedModel:
         if not self.op.indicator:
             return None
         f = self.features(out, a)
+        env = getattr(self.reductor, "envelope", {}) or {}
         if f is None:
-            return ErrorEstimate.judge({}, {}, {}, converged=False)
+            return ErrorEstimate.judge({}, {}, {}, False, beyond(a, self.times, env))
         model = getattr(self.reductor, "error_model", None)
         if model is None:
             return ErrorEstimate(f, {}, {}, True, ("no calibrated error model",))
-        est, up = model.predict(vector(f))
-        return ErrorEstimate.judge(f, est, up, converged=True)
+        x = vector(f)
+        est, up = model.predict(x)
+        outside = beyond(a, self.times, env) + model.beyond(x)
+        return ErrorEstimate.judge(f, est, up, True, outside)

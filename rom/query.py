@@ -18,10 +18,10 @@ from fullfe.io import write_json
 from fullfe.model import MuscleModel
 from fullfe.profiles import Profile, get_profile, resolution_warning
 
+from .envelope import beyond
 from .errors import TARGETS, output_errors, summary
 from .io import load_reductor, read_meta
 from .model import ReducedModel, ReducedSolution
-from .train import grid_rate
 
 log = logging.getLogger(__name__)
 
@@ -76,17 +76,9 @@ def require_converged(sol: ReducedSolution, name: str) -> ReducedSolution:
 
 
 def envelope_warnings(profile: Profile, meta: dict, times: np.ndarray) -> list[str]:
-    """The training-envelope bounds that ``profile`` exceeds on the model's grid ``times``."""
-    env = meta.get("envelope", {})
-    out = []
-    a = profile(times)
-    a_max, rate = float(np.max(a)), grid_rate(a, times)
-    if "A0" in env and a_max > env["A0"] * (1 + 1e-9):
-        out.append(f"peak activation {a_max:.3g} exceeds the training maximum A0 = {env['A0']}")
-    if "rate" in env and rate > env["rate"] * (1 + 1e-9):
-        out.append(f"activation rate {rate:.3g} per unit t/T exceeds the training maximum "
-                   f"{env['rate']:.3g}")
-    return out
+    """The training-envelope bounds that ``profile`` exceeds on the model's grid ``times``
+    (:func:`rom.envelope.beyond`: an answer there is not trusted)."""
+    return beyond(profile(times), times, meta.get("envelope", {}))
 
 
 def load_query_model(fom: MuscleModel, rom_file: Path) -> tuple[ReducedModel, dict]:

@@ -11,12 +11,11 @@ import logging
 import time
 from pathlib import Path
 
-import numpy as np
-
 from fullfe.io import read_json
 from fullfe.model import MuscleModel
 
 from .cubature import cubature_weights, training_forces
+from .envelope import envelope as training_envelope
 from .pod import pod
 from .reductor import GalerkinReductor
 from .settings import RomSettings
@@ -72,16 +71,10 @@ def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: 
     return GalerkinReductor(fom, basis, weights, indicator), meta
 
 
-def grid_rate(activation: np.ndarray, times: np.ndarray) -> float:
-    """The largest |da/dt̄| of activation samples on a time grid (t̄ = t/T)."""
-    s = (times - times[0]) / (times[-1] - times[0])
-    return float(np.max(np.abs(np.diff(activation) / np.diff(s)), initial=0.0))
-
-
 def envelope(snaps: list[Snapshots]) -> dict[str, float]:
-    """The training histories' largest activation and largest rate (on their grid)."""
-    return {"A0": float(max(np.max(s.activation) for s in snaps)),
-            "rate": max(grid_rate(s.activation, s.times) for s in snaps)}
+    """The training histories' envelope (:mod:`rom.envelope`: largest level, rate and
+    number of reversals, on their grid)."""
+    return training_envelope((s.activation, s.times) for s in snaps)
 
 
 def fe_results(fom: MuscleModel, out: Path, profiles) -> list[Snapshots]:

@@ -3,8 +3,10 @@
 An :class:`ErrorEstimate` holds the raw indicators of one solve, the estimated error per
 quantity group (``force``, ``strain``: the worst of ε1, γmax, εvol over the RoIs, ``p``: the
 RoI pressure; each a fraction of the FE's peak, as :mod:`rom.errors`), an upper bound per
-group (the calibrated model's 95 % quantile) and the verdict: trusted when the solve
-converged and every upper bound is within its target.
+group (the calibrated model's 95 % conformal bound, :mod:`rom.calibration`) and the verdict:
+trusted when the solve converged, its history lies inside the training envelope
+(:mod:`rom.envelope`), its indicators inside the calibrated range, and every upper bound is
+within its target.
 """
 
 from __future__ import annotations
@@ -36,9 +38,11 @@ class ErrorEstimate:
 
     @classmethod
     def judge(cls, indicators: dict[str, float], estimated: dict[str, float],
-              upper: dict[str, float], converged: bool) -> ErrorEstimate:
-        """The estimate with its reasons not to trust it (none: trusted)."""
+              upper: dict[str, float], converged: bool, beyond=()) -> ErrorEstimate:
+        """The estimate with its reasons not to trust it (none: trusted); ``beyond``: why the
+        answer lies outside what the model was trained and calibrated on."""
         reasons = [] if converged else ["the reduced model did not converge"]
+        reasons += [f"outside the training: {w}" for w in beyond]
         reasons += [f"{g} error up to {upper[g]:.2%} > target {GROUP_TARGETS[g]:.0%}"
                     for g in GROUPS if g in upper and not upper[g] <= GROUP_TARGETS[g]]
         return cls(dict(indicators), dict(estimated), dict(upper), bool(converged),

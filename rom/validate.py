@@ -1,11 +1,15 @@
 """The reduced model's trust, measured on histories it was not trained on.
 
-The validation set (:func:`rom.greedy.validation_specs`: the named families' own histories
-and random ones, none a training candidate) is run through the FE (resumable, under
+The validation set (:func:`rom.greedy.validation_specs`: the named families' own histories,
+random ones and oscillating ones of a family outside the candidates, none a training
+candidate) is run through the FE (resumable, under
 ``OUT/rom/validation/fe``) and through the reduced model. For each history: its true worst
 error per group against the FE, the model's estimate and upper bound, whether the answer was
 within the targets, and whether the model flagged it (not trusted). A *miss* is an answer
 outside the targets that was trusted; a *false alarm* one within them that was flagged.
+Per group, the *coverage* is the share of histories whose upper bound is at least the true
+error, and the *effectivity* of a history its bound over its true error (over the histories
+with an error to measure: a history that never activates has none).
 
 Writes ``OUT/rom/validation/validation.csv`` (one row per history) and ``summary.json``.
 """
@@ -32,11 +36,13 @@ COLUMNS = ("history", "converged", "trusted", "within", "miss", "false_alarm", "
            *(f"{k}_{g}" for g in GROUPS for k in ("true", "estimated", "upper")))
 
 
-def validate(model, fom, out: Path, n: int = 40, jobs: int | None = None) -> dict:
-    """Run the validation; returns the summary (also written)."""
+def validate(model, fom, out: Path, n: int = 40, jobs: int | None = None,
+             beyond: bool = True) -> dict:
+    """Run the validation (``beyond``: with the oscillating histories); returns the summary
+    (also written)."""
     T = float(fom.cfg["time"]["duration"])
     base = Path(out) / "rom" / "validation"
-    profiles = [get_profile(s, duration=T) for s in validation_specs(n)]
+    profiles = [get_profile(s, duration=T) for s in validation_specs(n, beyond)]
     failed = {f["profile"]["name"] for f in run_sweep(profiles, fom.cfg, base, jobs=jobs)}
     rows = []
     with Progress(len(profiles), "validation") as bar:
@@ -66,6 +72,24 @@ def _row(model, prof, snap) -> list:
             within and not trusted, sol.wall_s, *cells]
 
 
+def bounds(rows: list) -> dict:
+    """Per group: ``coverage`` (share of histories whose upper bound covers the true error),
+    the ``median_effectivity`` and ``max_effectivity`` (bound / true error), over the
+    histories with a finite, nonzero true error and a bound."""
+    out = {}
+    for g in GROUPS:
+        it, iu = COLUMNS.index(f"true_{g}"), COLUMNS.index(f"upper_{g}")
+        true = np.array([r[it] for r in rows], dtype=float)
+        upper = np.array([r[iu] for r in rows], dtype=float)
+        ok = np.isfinite(true) & (true > 0) & np.isfinite(upper)
+        eff = upper[ok] / true[ok]
+        out[g] = {"histories": int(ok.sum()),
+                  "coverage": float(np.mean(eff >= 1.0)) if ok.any() else float("nan"),
+                  "median_effectivity": float(np.median(eff)) if ok.any() else float("nan"),
+                  "max_effectivity": float(np.max(eff)) if ok.any() else float("nan")}
+    return out
+
+
 def _summary(rows: list) -> dict:
     n = len(rows)
     within = sum(r[3] for r in rows)
@@ -76,4 +100,5 @@ def _summary(rows: list) -> dict:
             "false_alarms": flagged_within,
             "false_alarm_share": flagged_within / within if within else float("nan"),
             "slowest_s": max((r[6] for r in rows), default=float("nan")),
-            "slowest": max(rows, key=lambda r: r[6])[0] if rows else None}
+            "slowest": max(rows, key=lambda r: r[6])[0] if rows else None,
+            "bounds": bounds(rows)}

@@ -314,7 +314,7 @@ def test_random_histories_have_a_bounded_rate_and_low_levels():
     ("random:seed=1.5", r"seed = 1\.5 must be a whole number"),
     ("step:A0=0.5,foo=1", r"unknown key 'foo'; allowed for step: A0, onset, rise"),
     ("random:", r"missing seed"),
-    ("wave:A0=0.5", r"unknown family 'wave'.*power, step, rhr, risefall, pulses, random"),
+    ("wave:A0=0.5", r"unknown family 'wave'.*power, step, rhr, risefall, pulses, sine, random"),
 ])
 def test_bad_family_specs(spec, match):
     with pytest.raises(ValueError, match=match):

@@ -1,54 +1,126 @@
-"""The error model: its posterior against scikit-learn's, and its bounds on its own data."""
+"""The error model: its leave-one-out residuals, its conformal bounds on data drawn like the
+calibration's, its calibrated range; and the training envelope's measures."""
 
 import numpy as np
 import pytest
 
-from rom.calibration import USED, ErrorModel, _gp, _Posterior
+from fullfe.profiles import get_profile
+from rom.calibration import (
+    ALPHA,
+    MIN_HISTORIES,
+    USED,
+    ErrorModel,
+    conformal_quantile,
+    loo_residuals,
+)
+from rom.envelope import beyond, envelope, turns
 from rom.indicator import FEATURES
 from rom.trust import GROUPS
 
-pytestmark = pytest.mark.filterwarnings("ignore:The optimal value found")  # bounds: expected
 
-
-def _data(n: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    X = rng.normal(size=(n, len(USED)))
-    y = np.sin(X[:, 0]) + 0.5 * X[:, 1] ** 2 - X[:, 2] + 0.1 * rng.normal(size=n)
-    return X, y
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_posterior_is_scikit_learns_with_the_hyperparameters_fixed(seed):
-    """The numpy posterior (what a query evaluates, without importing scikit-learn) against
-    scikit-learn's GaussianProcessRegressor fitted with the same hyperparameters fixed."""
-    X, y = _data(21, seed)
-    fitted = _gp().fit(X, y)  # hyperparameters optimised by scikit-learn
-    theta = fitted.kernel_.theta
-    reference = _gp()
-    reference.kernel, reference.optimizer = fitted.kernel_, None
-    reference.fit(X, y)
-    Xq = np.random.default_rng(seed + 10).normal(size=(7, len(USED))) * 2.0
-    mu_ref, sd_ref = reference.predict(Xq, return_std=True)
-    mu, sd = _Posterior(theta, X, y).predict(Xq)
-    np.testing.assert_allclose(mu, mu_ref, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(sd, sd_ref, rtol=1e-9, atol=1e-12)
-    assert np.all(sd > 0)
-
-
-def test_no_calibration_error_exceeds_its_bound():
-    """``z`` is the largest leave-one-out standardised residual: on the calibration histories
-    themselves every true error is under its upper bound, and the estimate under the bound."""
-    rng = np.random.default_rng(3)
-    n = 18
+def _draw(n: int, rng, noise: float = 0.3):
+    """Features and errors of ``n`` histories: log10 error linear in the used features plus
+    heavy-tailed (Student t, 3 dof) noise, so the bound cannot lean on normality."""
     X = rng.normal(size=(n, len(FEATURES)))
-    errors = 10.0 ** (-3 + 0.5 * X[:, :len(GROUPS)] + 0.2 * rng.normal(size=(n, len(GROUPS))))
-    model = ErrorModel.fit(X, errors)
-    assert np.all(model.z >= 1.645)
-    for x, e in zip(X, errors, strict=True):
-        est, up = model.predict(x)
-        for g, name in enumerate(GROUPS):
-            assert est[name] <= up[name]
-            assert e[g] <= up[name] * (1 + 1e-9)
-    # and it reads back from its arrays to the same predictions
+    cols = X[:, [FEATURES.index(f) for f in USED]]
+    truth = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, 0.0], [-0.1, 0.2, 0.6]])
+    logs = -3.0 + cols @ truth.T + noise * rng.standard_t(3, size=(n, len(GROUPS)))
+    return X, 10.0 ** logs
+
+
+def test_loo_residuals_are_those_of_refitting_without_each_point():
+    rng = np.random.default_rng(0)
+    A = np.column_stack([np.ones(12), rng.normal(size=(12, 3))])
+    y = rng.normal(size=12)
+    brute = []
+    for i in range(12):
+        keep = np.arange(12) != i
+        c = np.linalg.lstsq(A[keep], y[keep], rcond=None)[0]
+        brute.append(y[i] - A[i] @ c)
+    np.testing.assert_allclose(loo_residuals(A, y), brute, rtol=1e-10, atol=1e-12)
+
+
+def test_conformal_quantile_is_the_rank_and_never_negative():
+    r = np.arange(1.0, 40.0)  # 39 residuals: rank ceil(0.95 * 40) = 38
+    assert conformal_quantile(r) == 38.0
+    assert conformal_quantile(np.arange(1.0, 11.0)) == 10.0  # rank 11 > n: the largest
+    assert conformal_quantile(-np.ones(30)) == 0.0
+
+
+def test_bounds_cover_new_draws_at_the_promised_rate():
+    """Calibrated on 21 histories, the bounds cover 2,000 new histories drawn alike at about
+    the promised 95 % in every group (the jackknife's guarantee is 1 - 2 alpha at worst), and
+    every calibration history's own error."""
+    rng = np.random.default_rng(7)
+    covered = []
+    for _ in range(20):  # 20 calibrations: the coverage's spread between them is wide
+        X, E = _draw(21, rng)
+        model = ErrorModel.fit(X, E)
+        Xn, En = _draw(100, rng)
+        up = np.array([[model.predict(x)[1][g] for g in GROUPS] for x in Xn])
+        covered.append(np.mean(up >= En, axis=0))
+        for x, e in zip(X, E, strict=True):
+            est, upper = model.predict(x)
+            assert all(est[g] <= upper[g] for g in GROUPS)
+            assert all(e[i] <= upper[g] * (1 + 1e-9) for i, g in enumerate(GROUPS))
+    coverage = np.mean(covered, axis=0)
+    assert np.all(coverage >= 1 - 2 * ALPHA), coverage
+    assert np.all(coverage >= 0.93), coverage
+
+
+def test_the_old_gaussian_process_bound_was_overconfident_on_the_same_draws():
+    """The control: a bound of the fit's own residual spread times a normal quantile (what
+    a Gaussian posterior with a small variance gives) covers the heavy-tailed draws less."""
+    rng = np.random.default_rng(7)
+    X, E = _draw(21, rng)
+    model = ErrorModel.fit(X, E)
+    Xn, En = _draw(2000, rng)
+    A = np.column_stack([np.ones(len(X)), X[:, [FEATURES.index(f) for f in USED]]])
+    sd = np.std(np.log10(E) - A @ model.coef.T, axis=0, ddof=A.shape[1])
+    mu = np.column_stack([np.ones(len(Xn)), Xn[:, [FEATURES.index(f) for f in USED]]]) @ \
+        model.coef.T
+    naive = np.mean(10 ** (mu + 1.645 * sd) >= En, axis=0)
+    conformal = np.mean(10 ** (mu + model.delta) >= En, axis=0)
+    assert np.all(conformal > naive)
+
+
+def test_calibrated_range_and_arrays():
+    rng = np.random.default_rng(1)
+    X, E = _draw(MIN_HISTORIES, rng)
+    model = ErrorModel.fit(X, E)
+    inside = X.max(axis=0) - 0.1
+    assert model.beyond(np.minimum(inside, X[0])) == []
+    x = X[0].copy()
+    x[FEATURES.index("cutbacks")] = X[:, FEATURES.index("cutbacks")].max() + 1
+    x[FEATURES.index("max_evaluations")] = X[:, FEATURES.index("max_evaluations")].max() + 5
+    why = model.beyond(x)
+    assert len(why) == 2 and any("cut-backs" in w for w in why)
     again = ErrorModel.from_arrays(model.arrays())
     assert again.predict(X[0]) == model.predict(X[0])
+    assert ErrorModel.from_arrays({"cal_X": X, "cal_theta": np.ones((3, 3))}) is None
+    with pytest.raises(ValueError, match=f"at least {MIN_HISTORIES}"):
+        ErrorModel.fit(X[:-1], E[:-1])
+
+
+def test_turns_count_reversals_of_the_named_families():
+    t = np.linspace(0.0, 1.0, 101)
+    assert turns(get_profile("L_A1.0")(t)) == 0
+    assert turns(get_profile("risefall:A0=0.6,peak=0.5")(t)) == 1
+    assert turns(get_profile("pulses:A0=0.5,n=3")(t)) == 5
+    assert turns(get_profile("sine:A0=0.5,f=5")(t)) == 9
+    # wiggles under the hysteresis do not count: a ramp with round-off-sized noise
+    wiggly = np.linspace(0, 1, 101) + 1e-4 * np.random.default_rng(0).normal(size=101)
+    assert turns(wiggly) == 0
+
+
+def test_the_envelope_names_what_a_history_exceeds():
+    t = np.linspace(0.0, 1.0, 101)
+    env = envelope([(get_profile(s)(t), t) for s in ("L_A0.5", "pulses:A0=0.6,n=2")])
+    assert env["turns"] == 3 and env["A0"] == pytest.approx(0.6)
+    assert beyond(get_profile("pulses:A0=0.6,n=2")(t), t, env) == []
+    why = beyond(get_profile("sine:A0=0.3,f=4")(t), t, env)
+    assert len(why) == 1 and "reversals" in why[0]
+    assert any("peak" in w for w in beyond(get_profile("L_A1.0")(t), t, env))
+    # an envelope without the frequency measure (an older model) bounds nothing there
+    old = {"A0": 1.0, "rate": 100.0}
+    assert any("retrain" in w for w in beyond(get_profile("L_A0.5")(t), t, old))

@@ -10,6 +10,7 @@ import pytest
 from fullfe.history import COLUMNS
 from fullfe.model import build_model
 from fullfe.profiles import get_profile
+from rom.envelope import turns
 from rom.greedy import GreedyState, _score, add_pair, informative
 from rom.io import load_rom, read_meta
 from rom.query import envelope_warnings, query
@@ -77,16 +78,24 @@ def test_an_untrusted_answer_goes_to_the_fe(trained, tmp_path):
     assert meta["source"] == "rom" and meta["estimate"]["trusted"] is False
 
 
-def test_envelope_warning(trained):
+def test_an_answer_outside_the_envelope_is_never_trusted(trained):
+    """Beyond the training's peak, rate or reversals (an oscillating history) an answer is
+    untrusted, whatever its error model says, and the reasons name what it exceeds."""
     fom, out = trained
     meta = read_meta(rom_path(out))
     t = fom.times()
-    top = meta["envelope"]["A0"]
+    assert set(meta["envelope"]) == {"A0", "rate", "turns"}
     assert envelope_warnings(get_profile("linear:A0=0.05"), meta, t) == []
-    msgs = envelope_warnings(get_profile("linear:A0=1.0"), meta, t)
-    assert top >= 1.0 or any(f"A0 = {top}" in m for m in msgs)
-    assert any("rate" in m for m in envelope_warnings(get_profile("nonlinear:k=40,A0=1.0"),
-                                                        meta, t))
+    f = min(20, (t.size - 1) // 5)  # five samples a cycle on the model's grid
+    fast, oscillating = "nonlinear:k=40,A0=1.0", f"sine:A0=0.3,f={f}"
+    assert turns(get_profile(oscillating)(t)) > meta["envelope"]["turns"]
+    assert any("rate" in m for m in envelope_warnings(get_profile(fast), meta, t))
+    assert any("reversals" in m for m in envelope_warnings(get_profile(oscillating), meta, t))
+    model = load_rom(out)
+    for spec, why in ((fast, "rate"), (oscillating, "reversals")):
+        est = model.solve(get_profile(spec)).estimate
+        assert not est.trusted
+        assert any(r.startswith("outside the training") and why in r for r in est.reasons)
 
 
 def test_train_without_fe_results_is_a_clear_error(tmp_path, trained):
