@@ -98,7 +98,7 @@ def history_data(h: History, name: str) -> dict:
 
 def paper_reading(profile: Profile, roi: str) -> tuple[str, str]:
     """What the paper found for r_s(force, p) and r_s(force, strain) at ``roi`` for profiles
-    like ``profile`` (README "Results", :mod:`analysis.claims`, claim 5)."""
+    like ``profile`` (analysis/FINDINGS.md "Results", :mod:`analysis.claims`, claim 5)."""
     strain = "≈ +1"
     if profile.family == "linear":
         return "≈ +1", strain

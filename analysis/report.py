@@ -285,7 +285,7 @@ def _runs_rows(summary: list[dict]) -> list[str]:
 def _parameter_appendix(cfg: dict) -> list[str]:
     md = ["## Appendix A. The model and its parameters", "",
           "Every constant of this run; **[choice]** marks what the paper leaves out (reasons "
-          "and sources: `fullfe/MODEL.md`). Mesh and time-step convergence: the README's "
+          "and sources: `fullfe/MODEL.md`). Mesh and time-step convergence: `fullfe/ENGINE.md`'s "
           "*Verification* (`python -m fullfe.benchmarks.convergence`).", "",
           "| parameter | value | note |", "|---|---|---|"]
     for name, value, choice, note in parameter_rows(cfg):

@@ -85,8 +85,9 @@ def relax_malloc_trim() -> bool:
     hand freed memory back to the system. Setting it also freezes glibc's mmap threshold at
     128 KiB, so every larger array (the element blocks and sparse tangents of every Newton
     iteration) becomes an ``mmap`` and ``munmap`` of fresh pages: most of the extra time goes
-    to the kernel (README, "Sweeps on a cluster"). The thresholds are set where glibc's own
-    dynamic rule settles (mmap 32 MiB, trim 64 MiB). Returns whether they were changed."""
+    to the kernel (analysis/USAGE.md, "Sweeps on a cluster"). The thresholds are set where
+    glibc's own dynamic rule settles (mmap 32 MiB, trim 64 MiB). Returns whether they were
+    changed."""
     if "MALLOC_TRIM_THRESHOLD_" not in os.environ or not sys.platform.startswith("linux"):
         return False
     try:
@@ -107,7 +108,7 @@ def prepare_worker() -> None:
     capped = set(XLA_THREAD_FLAGS) <= set(os.environ.get("XLA_FLAGS", "").split())
     if "jax" in sys.modules and not capped:
         log.warning("JAX was imported on this worker before its threads were capped: start "
-                    "the workers with XLA_FLAGS set (README, 'Sweeps on a cluster')")
+                    "the workers with XLA_FLAGS set (analysis/USAGE.md, 'Sweeps on a cluster')")
     os.environ.update(worker_env())
     relax_malloc_trim()
     os.environ["PENNATE_WORKER_READY"] = "1"

@@ -55,6 +55,31 @@ def _design(X: np.ndarray) -> np.ndarray:
     return np.column_stack([np.ones(len(X)), X[:, [FEATURES.index(f) for f in USED]]])
 
 
+FILL = ("log_hyper", "log_basis", "log_rate", "max_evaluations")
+"""The features whose space the calibration histories are picked to fill."""
+
+
+def space_filling(existing: np.ndarray, pool: np.ndarray, k: int) -> list[int]:
+    """Indices of ``k`` rows of ``pool`` (features, (n, len(FEATURES))) picked one by one as
+    the farthest (Euclidean, in :data:`FILL`, each standardised by the spread of both sets)
+    from ``existing`` and the picks so far: a maximin design over what the candidates
+    offer. Deterministic; a tie (equal distances) goes to the first."""
+    cols = [FEATURES.index(f) for f in FILL]
+    pool = np.asarray(pool, dtype=float)[:, cols]
+    existing = np.asarray(existing, dtype=float).reshape(-1, len(FEATURES))[:, cols]
+    both = np.vstack([existing, pool])
+    scale = np.where(both.std(axis=0) > 0, both.std(axis=0), 1.0)
+    P, E = pool / scale, existing / scale
+    near = (np.min(np.linalg.norm(P[:, None] - E[None], axis=-1), axis=1) if len(E)
+            else np.full(len(P), np.inf))
+    picks: list[int] = []
+    for _ in range(min(k, len(P))):
+        i = int(np.argmax(np.where(np.isin(np.arange(len(P)), picks), -np.inf, near)))
+        picks.append(i)
+        near = np.minimum(near, np.linalg.norm(P - P[i], axis=1))
+    return picks
+
+
 def loo_residuals(A: np.ndarray, y: np.ndarray) -> np.ndarray:
     r"""The leave-one-out residuals :math:`y_i - \hat y_{(-i)}` of the least-squares fit of
     ``y`` on the columns of ``A``, in closed form: :math:`r_i / (1 - h_{ii})`, ``h`` the hat

@@ -32,9 +32,10 @@ from fullfe.profiles import get_profile
 from fullfe.progress import Progress
 from fullfe.sweep import run_sweep
 
-from .calibration import MIN_HISTORIES, ErrorModel
+from .calibration import MIN_HISTORIES, ErrorModel, space_filling
+from .envelope import beyond
 from .errors import output_errors, summary
-from .indicator import vector
+from .indicator import FEATURES, vector
 from .reductor import point_sizes
 from .settings import RomSettings
 from .snapshots import Snapshots, load_snapshots
@@ -128,7 +129,8 @@ def _score(sol, model: ErrorModel | None) -> float:
     if model is None:
         f = sol.estimate.indicators
         return 10.0 ** max(f["log_hyper"], f["log_basis"]) / 1e-3
-    return max(sol.estimate.upper[g] / GROUP_TARGETS[g] for g in GROUPS)
+    upper = model.predict(vector(sol.estimate.indicators))[1]  # the regression's, finite
+    return max(upper[g] / GROUP_TARGETS[g] for g in GROUPS)
 
 
 def error_model(state: GreedyState) -> ErrorModel | None:
@@ -184,19 +186,29 @@ def add_pair(state: GreedyState, sol, snap: Snapshots, name: str) -> bool:
 
 def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: GreedyState,
                      jobs: int | None = None) -> list[str]:
-    """FE runs of the ``[rom] calibration_runs`` candidates the greedy did not run whose
-    screened bounds (by the final model) are worst: pairs for the error model only, never
-    trained on, of the final model itself (the greedy's pairs come from its earlier
-    iterations). Written under ``out/rom/calibration``; returns the histories added."""
+    """FE runs of ``[rom] calibration_runs`` candidates the greedy did not run, picked to fill
+    the error model's feature space (:func:`rom.calibration.space_filling`, from the pairs
+    the greedy has) among those inside the training envelope that converged and activate:
+    pairs for the error model only, never trained on, of the final model itself (the
+    greedy's pairs come from its earlier iterations). So the calibration histories are
+    spread like the histories a user asks about, not the worst of them, and no near-tie of
+    scores decides the picks. Written under ``out/rom/calibration``; returns the histories
+    added."""
     done = {e["candidate"] for e in state.log}
     pool = [s for s in candidate_specs(settings.greedy_candidates) if s not in done]
     if not settings.calibration_runs or not pool:
         return []
     sols, scores = _screen(reductor, pool, "calibration screening", state)
-    picks = [s for s in sorted(pool, key=lambda s: -scores[s]) if scores[s] > 0]
+    env = getattr(reductor, "envelope", {}) or {}
+    usable = [s for s in pool if scores[s] > 0 and np.isfinite(scores[s])
+              and not beyond(sols[s].history.activation, sols[s].history.times, env)]
+    X = np.stack([vector(sols[s].estimate.indicators) for s in usable]) if usable else None
+    order = space_filling(np.stack(state.X) if state.X else np.empty((0, len(FEATURES))), X,
+                          settings.calibration_runs) if usable else []
+    picks = [usable[i] for i in order]
     added = []
-    for spec, name, snap in _fe_runs(fom, Path(out) / "rom" / "calibration",
-                                     picks[:settings.calibration_runs], jobs, "calibration"):
+    for spec, name, snap in _fe_runs(fom, Path(out) / "rom" / "calibration", picks, jobs,
+                                     "calibration"):
         if add_pair(state, sols[spec], snap, name):
             added.append(name)
             log.info(f"calibration: {spec}: score {scores[spec]:.3g}, true error " + ", ".join(

@@ -17,12 +17,22 @@ the onset, and barely moves the rest). The optimiser is scipy's trust-region ref
 ``least_squares`` (bounds), with the Jacobian from JAX: forward mode through the reduced
 solve, differentiated implicitly at each converged Newton step (:mod:`rom.differentiable`).
 
-The 95 % band of the force is a Gauss-Newton (Laplace) approximation at the estimate:
-:math:`\mathrm{Cov}\,\theta = (J^TJ + \lambda D_2^TD_2)^{-1}` with :math:`J` the whitened
-Jacobian, mapped to the force by its Jacobian :math:`G`, :math:`F \pm 1.96\sqrt{\mathrm{diag}
-(G\,\mathrm{Cov}\,G^T)}`. It is the band of the noise; it ignores the bounds (a coefficient
-held at 0 has a one-sided posterior) and the reduced model's own error, which the fitted
-history's trust estimate (:mod:`rom.trust`) reports beside it. Without a given noise level
+The 95 % band of the force combines three errors, each a 95 % half-width, in quadrature:
+
+- the noise's: a Gauss-Newton (Laplace) approximation at the estimate, :math:`\mathrm{Cov}\,
+  \theta = (J^TJ + \lambda D_2^TD_2)^{-1}` with :math:`J` the whitened Jacobian, mapped to
+  the force by its Jacobian :math:`G`: :math:`1.96\sqrt{\mathrm{diag}(G\,\mathrm{Cov}\,
+  G^T)}` (it ignores the bounds: a coefficient held at 0 has a one-sided posterior);
+- the reduced model's: the fitted history's upper bound of the force error
+  (:mod:`rom.trust`, a fraction of the peak force) times its peak force, at every instant
+  (a model without an error model has none: its fits are untrusted);
+- the activation basis's (:meth:`ForceInference.basis_error`): a two-level estimate, as the
+  reduced model's own indicator. The basis with ``k`` coefficients lies inside the one with
+  ``2k - 3`` (the knot spans halved); one Gauss-Newton step in the finer basis from the
+  estimate is what the finer basis would still change, and its force change is the estimate
+  of what the coarse one cannot represent.
+
+Without a given noise level
 (``auto``) the fit is weighted by :data:`~rom.measurements.NOMINAL_NOISE` and each kind's
 standard deviation is then estimated from its residuals (refitting once when strains and
 pressure are mixed, so that their weights are right).
@@ -40,6 +50,7 @@ from scipy.interpolate import BSpline
 from scipy.optimize import least_squares
 
 from .differentiable import OUTPUTS, roi_weights, series_jacobian
+from .indicator import vector
 from .measurements import NOMINAL_NOISE, Measurements, kind, sigmas
 from .model import ReducedModel, ReducedSolution
 
@@ -81,6 +92,13 @@ def interpolation_matrix(t_model: np.ndarray, t_data: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t_data, t_model, eye[j]) for j in range(t_model.size)], axis=1)
 
 
+def _penalty_ratio(coarse: np.ndarray, fine: np.ndarray) -> float:
+    """The factor that makes the finer basis's penalty of an activation equal the coarse
+    one's (1 where the activation has no curvature)."""
+    c, f = float(np.sum(coarse ** 2)), float(np.sum(fine ** 2))
+    return c / f if f > 0 and c > 0 else 1.0
+
+
 def second_differences(k: int) -> np.ndarray:
     """(k - 2, k): :math:`D_2`."""
     return np.diff(np.eye(k), n=2, axis=0)
@@ -107,6 +125,7 @@ class Inference:
     solution: ReducedSolution
     optimiser: dict
     wall_s: float
+    band_parts: dict | None = None  # the band's half-widths (nt,): noise, reduced model, basis
 
     @property
     def residuals(self) -> np.ndarray:
@@ -223,6 +242,43 @@ class ForceInference:
         log.debug(f"least squares: {record}")
         return res.x, record
 
+    def model_error(self, sol: ReducedSolution) -> float:
+        """The reduced model's force error at the fitted history (N): its error model's upper
+        bound (the calibrated regression's, finite also where the history lies outside what
+        it was trained on: such a fit is untrusted) times the peak force; 0 without an error
+        model (its fits are untrusted)."""
+        em, est = getattr(self.model.reductor, "error_model", None), sol.estimate
+        if em is None or est is None or not est.indicators:
+            return 0.0
+        return em.predict(vector(est.indicators))[1]["force"] * float(np.max(np.abs(
+            sol.history.force)))
+
+    def basis_error(self, data: Measurements, P, sd, theta) -> np.ndarray:
+        """(nt,): the force change that one Gauss-Newton step in the finer activation basis
+        (``2k - 3`` coefficients, containing this one) makes from the estimate ``theta``, with
+        the penalty scaled so that it weighs the estimate's own activation alike."""
+        kf = 2 * self.settings.coefficients - 3  # the knot spans halved
+        Bf = activation_basis(self.model.times, kf)[:, 1:]
+        a = self.B @ theta
+        theta_f = np.linalg.lstsq(Bf, a, rcond=None)[0]  # exact: the coarse space is inside
+        sol = self.solve(theta)
+        if not sol.all_converged:
+            return np.full(self.model.times.size, np.inf)
+        J = np.asarray(series_jacobian(self.model.op, jnp.asarray(self.model.times),
+                                       jnp.asarray(Bf), jnp.asarray(theta_f),
+                                       jnp.asarray(sol.q), self._W, self._N))
+        J = J[:, [OUTPUTS.index(c) for c in ("force", *data.columns)], :]
+        Jw = (np.einsum("dn,nck->dck", P, J[:, 1:, :]) / sd[None, :, None]).reshape(-1,
+                                                                                   theta_f.size)
+        h = sol.history
+        r = ((P @ np.column_stack([h[c] for c in data.columns]) - data.values) / sd).ravel()
+        Df = second_differences(kf)[:, 1:]
+        lam = self.settings.smoothing * _penalty_ratio(self.D @ theta, Df @ theta_f)
+        step = -np.linalg.lstsq(np.vstack([Jw, np.sqrt(lam) * Df]),
+                                np.concatenate([r, np.sqrt(lam) * Df @ theta_f]),
+                                rcond=None)[0]
+        return np.abs(J[:, 0, :] @ step)
+
     def _estimated_sd(self, data: Measurements, P, theta) -> np.ndarray:
         """Per kind the residuals' standard deviation, with the fit's degrees of freedom
         shared out by sample count (a floor of 1e-6 of the kind's nominal level)."""
@@ -245,9 +301,14 @@ class ForceInference:
         H = Jw.T @ Jw + self.settings.smoothing * self.D.T @ self.D
         cov = np.linalg.pinv(H, hermitian=True)
         G = J[:, 0, :]
-        half = Z95 * np.sqrt(np.maximum(np.einsum("nk,kl,nl->n", G, cov, G), 0.0))
+        noise = Z95 * np.sqrt(np.maximum(np.einsum("nk,kl,nl->n", G, cov, G), 0.0))
         h = sol.history
+        rom = self.model_error(sol)
+        basis = self.basis_error(data, P, sd, theta)
+        half = np.sqrt(noise ** 2 + rom ** 2 + basis ** 2)
         fitted = P @ np.column_stack([h[c] for c in data.columns])
         return Inference(data, self.model.times, h.activation, h.force, h.force - half,
                          h.force + half, theta, np.sqrt(np.maximum(np.diag(cov), 0.0)), fitted,
-                         sd, source, sol, record, wall)
+                         sd, source, sol, record, wall,
+                         {"noise": noise, "reduced model": np.broadcast_to(rom, noise.shape),
+                          "activation basis": basis})

@@ -82,8 +82,9 @@ def meta(res) -> dict:
                                                          strict=True)}},
             "residual_rms": {c: float(v) for c, v in zip(res.data.columns, rms, strict=True)},
             "chi2_per_dof": res.chi2_per_dof, "consistent": res.consistent,
-            "band": "95 %, Gauss-Newton (Laplace) at the estimate: the noise's, not the "
-                    "reduced model's error (see estimate)",
+            "band": "95 %: the noise's (Gauss-Newton at the estimate), the reduced model's "
+                    "error bound and the activation basis's, in quadrature",
+            "band_peak_parts": {k: float(np.max(v)) for k, v in (res.band_parts or {}).items()},
             "peak_force": float(np.max(res.force)),
             "peak_band_halfwidth": float(np.max(res.force_hi - res.force)),
             "coefficients": res.theta.tolist(), "coefficient_sd": res.theta_sd.tolist(),

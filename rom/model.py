@@ -194,4 +194,6 @@ class ReducedModel:
         x = vector(f)
         est, up = model.predict(x)
         outside = beyond(a, self.times, env) + model.beyond(x)
+        if outside:  # no calibration covers it: no bound there
+            up = {g: float("inf") for g in up}
         return ErrorEstimate.judge(f, est, up, True, outside)

@@ -7,7 +7,7 @@ output folder (``pennate fe --out OUT`` first)::
 
     python -m rom.study --from out --modes 10,20,30,40 --rtol 1e-3,3e-4,1e-4
 
-and prints one JSON row per combination (the README's table comes from it).
+and prints one JSON row per combination (rom/ROM.md's table comes from it).
 """
 
 from __future__ import annotations

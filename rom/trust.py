@@ -6,12 +6,15 @@ RoI pressure; each a fraction of the FE's peak, as :mod:`rom.errors`), an upper 
 group (the calibrated model's 95 % conformal bound, :mod:`rom.calibration`) and the verdict:
 trusted when the solve converged, its history lies inside the training envelope
 (:mod:`rom.envelope`), its indicators inside the calibrated range, and every upper bound is
-within its target.
+within its target. Outside the envelope or that range the upper bounds are infinite (no
+calibration covers such an answer).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .errors import TARGETS
 
@@ -44,12 +47,16 @@ class ErrorEstimate:
         reasons = [] if converged else ["the reduced model did not converge"]
         reasons += [f"outside the training: {w}" for w in beyond]
         reasons += [f"{g} error up to {upper[g]:.2%} > target {GROUP_TARGETS[g]:.0%}"
-                    for g in GROUPS if g in upper and not upper[g] <= GROUP_TARGETS[g]]
+                    for g in GROUPS if g in upper and np.isfinite(upper[g])
+                    and not upper[g] <= GROUP_TARGETS[g]]
+        if not beyond and any(not np.isfinite(upper[g]) for g in upper):
+            reasons.append("no finite error bound")
         return cls(dict(indicators), dict(estimated), dict(upper), bool(converged),
                    tuple(reasons))
 
     def as_dict(self) -> dict:
         """Plain data (what a query's ``meta.json`` records)."""
         return {"indicators": self.indicators, "estimated": self.estimated,
-                "upper": self.upper, "converged": self.converged, "trusted": self.trusted,
+                "upper": {g: (u if np.isfinite(u) else None) for g, u in self.upper.items()},
+                "converged": self.converged, "trusted": self.trusted,
                 "reasons": list(self.reasons), "targets": GROUP_TARGETS}

@@ -95,8 +95,10 @@ def test_noise_free_fe_strains_recover_the_held_out_force(trained):
     res = ForceInference(_model(trained)).fit(Measurements.from_history(truth, STRAINS))
     assert res.solution.all_converged and res.sigma_source == "estimated"
     assert np.max(np.abs(res.force - truth.force)) <= 0.02 * np.max(truth.force)
-    # the data fixes the history: the coefficients' standard deviations are small
-    assert np.max(res.force_hi - res.force) <= 0.02 * np.max(truth.force)
+    # the data fixes the history: the noise's part of the band (the coefficients' standard
+    # deviations) is small; the whole band, with the model's and the basis's, covers the FE
+    assert np.max(res.band_parts["noise"]) <= 0.02 * np.max(truth.force)
+    assert np.all((truth.force >= res.force_lo) & (truth.force <= res.force_hi))
 
 
 def test_the_band_covers_the_truth_at_about_its_rate(trained):
@@ -108,25 +110,50 @@ def test_the_band_covers_the_truth_at_about_its_rate(trained):
     inf = ForceInference(_model(trained))
     noise = {"strain": 0.002}
     rng = np.random.default_rng(7)
-    est, half, cover = [], [], []
+    est, half, noise_half, cover = [], [], [], []
     for _ in range(12):
         res = inf.fit(Measurements.from_history(truth, ("D_e1", "E_e1"), noise=noise, rng=rng),
                       noise)
         assert res.consistent, res.chi2_per_dof  # the residuals are the noise's
         est.append(res.force)
         half.append((res.force_hi - res.force_lo) / 2)
+        noise_half.append(res.band_parts["noise"])
         cover.append((truth.force >= res.force_lo) & (truth.force <= res.force_hi))
-    est, half = np.array(est), np.array(half)
+    est, half, noise_half = np.array(est), np.array(half), np.array(noise_half)
     coverage = float(np.mean(np.array(cover)[:, 1:]))  # t = 0: the rest state, band 0
     assert 0.8 <= coverage <= 1.0
     spread = np.std(est[:, 1:], axis=0, ddof=1)
-    predicted = np.mean(half[:, 1:], axis=0) / 1.96
+    predicted = np.mean(noise_half[:, 1:], axis=0) / 1.96  # the noise's part of the band
     ratio = np.median(predicted / spread)
     assert 0.5 <= ratio <= 2.0, ratio
     # a noise level claimed four times below the data's: the misfit is flagged
     data = Measurements.from_history(truth, ("D_e1", "E_e1"), noise=noise, rng=rng)
     res = inf.fit(data, {"strain": 0.0005})
     assert res.consistent is False and res.chi2_per_dof > 4
+
+
+def test_on_noise_free_held_out_data_the_band_covers_the_fe_force(trained):
+    """Noise-free FE strains of the held-out profiles: the band (noise, reduced model and
+    activation basis) covers the FE's force at >= 90 % of the instants after the start; the
+    noise's part alone, the band before the other two were added, covers far less there
+    (the residuals are no noise)."""
+    from rom.infer import ForceInference
+
+    inf = ForceInference(_model(trained))
+    cover, noise_only = [], []
+    for name in TRAINED_CALIBRATION:
+        truth = _truth(trained, name)
+        res = inf.fit(Measurements.from_history(truth, ("D_e1", "E_e1", "A_p")))
+        assert res.solution.all_converged
+        f = truth.force[1:]
+        lo, hi = res.force_lo[1:], res.force_hi[1:]
+        cover.append((f >= lo) & (f <= hi))
+        n = res.band_parts["noise"][1:]
+        noise_only.append(np.abs(f - res.force[1:]) <= n)
+        assert set(res.band_parts) == {"noise", "reduced model", "activation basis"}
+    coverage, before = float(np.mean(cover)), float(np.mean(noise_only))
+    assert coverage >= 0.9, coverage  # measured 1.0
+    assert before < 0.9, before  # the noise's band alone: measured 0.67
 
 
 def test_pennate_infer_writes_the_estimate_and_its_records(trained, tmp_path):

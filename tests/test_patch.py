@@ -14,7 +14,7 @@ from skfem import MeshQuad
 from fullfe import Problem, Support, solve_quasistatic
 from fullfe.materials import load_materials
 
-TOL = 5e-11  # measured 4.6e-14 to 7.2e-12 (README, Verification 4): margin 7x
+TOL = 5e-11  # measured 4.6e-14 to 7.2e-12 (fullfe/ENGINE.md, Verification 4): margin 7x
 F_DIL = np.array([[1.08, 0.12], [-0.04, 0.96]])  # J = 1.0416
 F_ISO = np.array([[1.15, 0.2], [0.0, 1 / 1.15]])  # J = 1
 

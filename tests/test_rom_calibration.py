@@ -7,11 +7,13 @@ import pytest
 from fullfe.profiles import get_profile
 from rom.calibration import (
     ALPHA,
+    FILL,
     MIN_HISTORIES,
     USED,
     ErrorModel,
     conformal_quantile,
     loo_residuals,
+    space_filling,
 )
 from rom.envelope import beyond, envelope, turns
 from rom.indicator import FEATURES
@@ -124,3 +126,20 @@ def test_the_envelope_names_what_a_history_exceeds():
     # an envelope without the frequency measure (an older model) bounds nothing there
     old = {"A0": 1.0, "rate": 100.0}
     assert any("retrain" in w for w in beyond(get_profile("L_A0.5")(t), t, old))
+
+
+def test_space_filling_picks_spread_the_calibration_and_are_stable():
+    """The maximin picks: from a cluster and three outliers the outliers come first, a pick
+    is never repeated, and a round-off change of the features does not change the picks
+    (which ranking near-tied scores did)."""
+    rng = np.random.default_rng(4)
+    existing = rng.normal(0.0, 0.1, size=(5, len(FEATURES)))
+    pool = rng.normal(0.0, 0.1, size=(20, len(FEATURES)))
+    cols = [FEATURES.index(f) for f in FILL]
+    for i, shift in ((3, 5.0), (11, -5.0), (17, 8.0)):
+        pool[i, cols[i % len(cols)]] += shift
+    picks = space_filling(existing, pool, 6)
+    assert set(picks[:3]) == {3, 11, 17} and len(set(picks)) == 6
+    assert space_filling(existing, pool * (1 + 1e-12), 6) == picks
+    assert space_filling(np.empty((0, len(FEATURES))), pool, 30) == \
+        space_filling(np.empty((0, len(FEATURES))), pool, 30)[:20]

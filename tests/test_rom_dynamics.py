@@ -35,7 +35,7 @@ def test_default_lag_reproduces_the_fe_force(full_rank):
     assert fom.cfg["rom"]["rate_lag"] > 0
     assert rom.all_converged
     err = rel(rom.history.force, fe.history.force)
-    assert 0 < err < 3e-4, err  # measured 6.4e-5 (README, Verification 10): margin 5x
+    assert 0 < err < 3e-4, err  # measured 6.4e-5 (fullfe/ENGINE.md, Verification 10): margin 5x
 
 
 def test_lag_error_is_first_order_in_eps(full_rank):
@@ -177,12 +177,13 @@ def test_batched_solve_in_vmap_chunks_equals_single_solves(full_rank):
 
 @pytest.mark.slow  # 40-60 s from a cold compilation cache (CI's 8-minute budget)
 def test_time_step_convergence_is_first_order():
-    """README item 11 in the suite: with every mode and element, the reduced model's force
-    converges at first order in the step (as the FE's backward-difference fibre rate), and at
-    each step count it stays within its lag error of the FE at the same steps."""
+    """fullfe/ENGINE.md's Verification 11 in the suite: with every mode and element, the
+    reduced model's force converges at first order in the step (as the FE's backward-difference
+    fibre rate), and at each step count it stays within its lag error of the FE at the same
+    steps."""
     from rom.convergence import successive_orders
 
     rows = successive_orders(steps=(10, 20, 40))
     assert all(r["converged"] for r in rows)
-    assert 0.8 <= rows[-1]["order"] <= 1.3, rows  # measured 1.10 (README: 1.10-1.23)
+    assert 0.8 <= rows[-1]["order"] <= 1.3, rows  # measured 1.10 (fullfe/ENGINE.md: 1.10-1.23)
     assert max(r["rom_vs_fe"] for r in rows) < 5e-4, rows  # measured 6e-5 to 1e-4

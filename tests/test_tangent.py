@@ -16,7 +16,7 @@ from fullfe.materials import load_materials
 
 N = 4
 H = 1.0 / N
-TOL = 1e-8  # measured 1.3e-10 to 1.9e-9 (README, Verification 2): margin 5x
+TOL = 1e-8  # measured 1.3e-10 to 1.9e-9 (fullfe/ENGINE.md, Verification 2): margin 5x
 THICK = 0.4
 
 

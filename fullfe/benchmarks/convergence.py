@@ -1,6 +1,6 @@
 """Mesh and time-step convergence of the muscle model (issue: verified, with numbers).
 
-``python -m fullfe.benchmarks.convergence [mesh|steps|all]`` prints the tables that the README
+``python -m fullfe.benchmarks.convergence [mesh|steps|all]`` prints the tables that fullfe/ENGINE.md
 quotes: peak force and the RoI strains at t = 1 on a sequence of meshes (each refined twice in
 each direction), and the peak force for 50, 100, 200, 400 steps.
 """

@@ -50,7 +50,7 @@ def pk2(energy, c, N):
     The gradient is taken with respect to the six components as separate scalars: that of
     the vector itself transposes each of the invariants' indexings into a zero-padded
     vector, and a compiled reduced solve held 588 such small operations (more than half its
-    instructions; measured in README, Speed)."""
+    instructions; measured in fullfe/ENGINE.md, Speed)."""
     v = tuple(c[i] for i in range(6))
     dW = jax.grad(lambda *x: energy(*invariants(x, N)), argnums=tuple(range(6)))(*v)
     return VOIGT_SCALE * jnp.stack(dW)
