@@ -42,6 +42,11 @@ CLAIMS = {
 }
 
 
+BORDER = 0.01
+"""A check whose score lies within this fraction of its threshold is *borderline*: neither
+passed nor failed, since round-off or a [choice] within its uncertainty can flip it."""
+
+
 @dataclass(frozen=True)
 class ClaimResult:
     number: int
@@ -52,35 +57,57 @@ class ClaimResult:
     verdict: str
     why: str
     details: dict = field(default_factory=dict)
+    borderline: dict[str, float] = field(default_factory=dict)  # check -> relative margin
 
 
-def verdict(checks: Mapping[str, bool]) -> str:
-    n = sum(bool(v) for v in checks.values())
-    return "holds" if n == len(checks) else ("partly" if n else "does not hold")
+def margin(value: float, threshold: float, at_least: bool) -> float:
+    """The signed relative margin of ``value`` over ``threshold`` (positive: passes), for a
+    check ``value >= threshold`` (``at_least``) or ``value <= threshold``; NaN for a zero
+    threshold or a value that is not finite."""
+    if threshold == 0 or not math.isfinite(value):
+        return math.nan
+    return (value - threshold) / abs(threshold) * (1.0 if at_least else -1.0)
 
 
-def _why(checks: Mapping[str, bool]) -> str:
-    ok = [k for k, v in checks.items() if v]
-    bad = [k for k, v in checks.items() if not v]
+def verdict(checks: Mapping[str, bool], borderline: Mapping[str, float] = ()) -> str:
+    """``holds``, ``partly`` or ``does not hold`` over the checks that are not borderline;
+    ``borderline`` when those all pass (or there are none) and some check is borderline."""
+    decided = [bool(v) for k, v in checks.items() if k not in borderline]
+    n = sum(decided)
+    if borderline and n == len(decided):
+        return "borderline"
+    return "holds" if n == len(decided) else ("partly" if n else "does not hold")
+
+
+def _why(checks: Mapping[str, bool], borderline: Mapping[str, float] = ()) -> str:
+    ok = [k for k, v in checks.items() if v and k not in borderline]
+    bad = [k for k, v in checks.items() if not v and k not in borderline]
     parts = []
     if ok:
         parts.append("passes: " + "; ".join(ok))
     if bad:
         parts.append("fails: " + "; ".join(bad))
+    if borderline:
+        parts.append("borderline: " + "; ".join(f"{k} (margin {m:+.3%})"
+                                                for k, m in borderline.items()))
     return ". ".join(parts)
 
 
-def _make(number, measured, values, checks, details=None) -> ClaimResult:
+def _make(number, measured, values, checks, details=None, margins=None) -> ClaimResult:
+    """The claim's result; ``margins``: check -> :func:`margin` of the checks that compare a
+    score with a threshold (those within :data:`BORDER` are borderline)."""
     values = {k: float(v) for k, v in values.items()}
+    border = {k: float(m) for k, m in (margins or {}).items() if abs(m) <= BORDER}
     return ClaimResult(
         number,
         CLAIMS[number],
         measured,
         values,
         dict(checks),
-        verdict(checks),
-        _why(checks),
+        verdict(checks, border),
+        _why(checks, border),
         details or {},
+        border,
     )
 
 
@@ -113,10 +140,9 @@ def claim_1(results: Mapping[str, Result], tol: float = 0.05) -> ClaimResult:
     worst = max(rel, key=rel.get) if rel else ""
     max_rel = rel.get(worst, math.nan)
     min_rs = min(rs.values()) if rs else math.nan
-    checks = {
-        f"max |F_L(1) - F_NL(1)|/F_L(1) = {max_rel:.3f} ({worst}) <= {tol}": bool(max_rel <= tol),
-        f"min r_s(force, activation) = {min_rs:.3f} >= 0.99": bool(min_rs >= 0.99),
-    }
+    c1 = f"max |F_L(1) - F_NL(1)|/F_L(1) = {max_rel:.3f} ({worst}) <= {tol}"
+    c2 = f"min r_s(force, activation) = {min_rs:.3f} >= 0.99"
+    checks = {c1: bool(max_rel <= tol), c2: bool(min_rs >= 0.99)}
     return _make(
         1,
         "relative force difference at t = 1 between linear and NL profiles of the "
@@ -124,6 +150,7 @@ def claim_1(results: Mapping[str, Result], tol: float = 0.05) -> ClaimResult:
         {"max_rel_force_diff_t1": max_rel, "min_rs_force_activation": min_rs},
         checks,
         {"rel_force_diff_t1": rel, "rs_force_activation": rs},
+        {c1: margin(max_rel, tol, False), c2: margin(min_rs, 0.99, True)},
     )
 
 
@@ -171,12 +198,11 @@ def claim_2(results: Mapping[str, Result]) -> ClaimResult:
         f"lowest p tensile (largest of the minima {col['min_p'].max():.3g} N/cm² < 0)": bool(
             np.all(col["min_p"] < 0)
         ),
-        f"median spread of p along the lines {med['spread_lines_p']:.2f} > 1": bool(
+        (c4 := f"median spread of p along the lines {med['spread_lines_p']:.2f} > 1"): bool(
             med["spread_lines_p"] > 1.0
         ),
-        f"median spread of the strains along the lines (largest {strain_spread:.2f}) < 0.2": bool(
-            strain_spread < 0.2
-        ),
+        (c5 := f"median spread of the strains along the lines (largest {strain_spread:.2f}) "
+               f"< 0.2"): bool(strain_spread < 0.2),
     }
     values = {f"median_{k}": v for k, v in med.items()}
     return _make(
@@ -185,6 +211,7 @@ def claim_2(results: Mapping[str, Result]) -> ClaimResult:
         values,
         checks,
         {"per_profile": stats},
+        {c4: margin(med["spread_lines_p"], 1.0, True), c5: margin(strain_spread, 0.2, False)},
     )
 
 
@@ -216,10 +243,9 @@ def claim_3(results: Mapping[str, Result], stable: float = 0.05) -> ClaimResult:
     frac_stable = float(np.mean(np.abs(dp) <= stable))
     frac_relax = float(np.mean(dp < 0))
     low = min(med_s.values())
+    c1 = f"|Δp| <= {stable} for {frac_stable:.0%} of NL profile x RoI (>= 90%)"
     checks = {
-        f"|Δp| <= {stable} for {frac_stable:.0%} of NL profile x RoI (>= 90%)": bool(
-            frac_stable >= 0.9
-        ),
+        c1: bool(frac_stable >= 0.9),
         f"p decreases (relaxes) for {frac_relax:.0%} of NL profile x RoI (> 0%)": bool(
             frac_relax > 0
         ),
@@ -240,6 +266,7 @@ def claim_3(results: Mapping[str, Result], stable: float = 0.05) -> ClaimResult:
         values,
         checks,
         {"dp": per, "frac_stable_by_family": _by_family(per, stable)},
+        {c1: margin(frac_stable, 0.9, True)},
     )
 
 
@@ -272,17 +299,15 @@ def claim_4(results: Mapping[str, Result], close: float = 0.95) -> ClaimResult:
     arr_f = np.where(np.isnan(arr), -np.inf, arr)
     worst = min(vals, key=lambda k: arr_f[list(vals).index(k)])
     frac = float(np.mean(arr_f >= close))
-    checks = {
-        f"min r_s(force, strain) = {arr_f.min():.3f} ({'/'.join(worst)}) >= {close}": bool(
-            arr_f.min() >= close
-        )
-    }
+    c1 = f"min r_s(force, strain) = {arr_f.min():.3f} ({'/'.join(worst)}) >= {close}"
+    checks = {c1: bool(arr_f.min() >= close)}
     return _make(
         4,
         "r_s(force, e1 | gmax | evol) at RoIs A-E, all profiles",
         {"min_rs": float(arr_f.min()), "frac_at_least_close": frac},
         checks,
         {"n_rows": len(vals), "undefined": int(np.isnan(arr).sum())},
+        {c1: margin(float(arr_f.min()), close, True)},
     )
 
 
@@ -330,28 +355,28 @@ def claim_5(
     lin_min = min((_mean_rs(rs, [n], r) for n in lin for r in ROI_NAMES), default=math.nan)
     max_abc, min_de = max(abc.values(), default=math.nan), min(de.values(), default=math.nan)
     min_nl5 = min(nl5_all.values(), default=math.nan)
-    checks = {
-        f"(a) NL10 low A0: largest mean r_s at A,B,C = {max_abc:.2f} <= {weak}": bool(
-            max_abc <= weak),
-        f"(b) NL10 low A0: smallest mean r_s at D,E = {min_de:.2f} >= {strong}": bool(
-            min_de >= strong),
-        f"(c) NL5 low A0: smallest mean r_s over A-E = {min_nl5:.2f} >= {strong}": bool(
-            min_nl5 >= strong),
-    }
+    ca = f"(a) NL10 low A0: largest mean r_s at A,B,C = {max_abc:.2f} <= {weak}"
+    cb = f"(b) NL10 low A0: smallest mean r_s at D,E = {min_de:.5f} >= {strong}"
+    cc = f"(c) NL5 low A0: smallest mean r_s over A-E = {min_nl5:.2f} >= {strong}"
+    checks = {ca: bool(max_abc <= weak), cb: bool(min_de >= strong),
+              cc: bool(min_nl5 >= strong)}
+    margins = {ca: margin(max_abc, weak, False), cb: margin(min_de, strong, True),
+               cc: margin(min_nl5, strong, True)}
     for key, fam in (("d", "NL5"), ("e", "NL10")):
         trend, at_max = trends[fam]
         checks[f"({key}) {fam} weaker as A0 -> 1: trend of D,E r_s with A0 = {trend:.2f} <= "
                f"-0.5 and mean at A0 = 1 = {at_max:.2f} < {strong}"] = bool(
             trend <= -0.5 and at_max < strong)
-    checks[f"(f) linear: smallest r_s = {lin_min:.2f} >= {linear_close}"] = bool(
-        lin_min >= linear_close)
+    cf = f"(f) linear: smallest r_s = {lin_min:.2f} >= {linear_close}"
+    checks[cf] = bool(lin_min >= linear_close)
+    margins[cf] = margin(lin_min, linear_close, True)
     values = {"nl10_low_max_mean_abc": max_abc, "nl10_low_min_mean_de": min_de,
               "nl5_low_min_mean": min_nl5, "trend_de_a0_nl5": trends["NL5"][0],
               "trend_de_a0_nl10": trends["NL10"][0], "nl5_a0_1_mean": trends["NL5"][1],
               "nl10_a0_1_mean": trends["NL10"][1], "linear_min": lin_min}
     details = {"nl10_abc": abc, "nl10_de": de, "nl5_all": nl5_all}
     return _make(5, "r_s(force, p) by RoI group, family (k = 5 and k = 10 apart) and A0",
-                 values, checks, details)
+                 values, checks, details, margins)
 
 
 def all_claims(results: Mapping[str, Result]) -> list[ClaimResult]:

@@ -16,9 +16,9 @@ import numpy as np
 
 from .style import new_figure, save
 
-VERDICTS = ("holds", "partly", "does not hold", "not scored")
-VERDICT_COLOUR = {"holds": "#4daf4a", "partly": "#fdb863", "does not hold": "#d7301f",
-                  "not scored": "#bdbdbd"}
+VERDICTS = ("holds", "borderline", "partly", "does not hold", "not scored")
+VERDICT_COLOUR = {"holds": "#4daf4a", "borderline": "#a6d96a", "partly": "#fdb863",
+                  "does not hold": "#d7301f", "not scored": "#bdbdbd"}
 
 
 def verdict_table(header: Sequence[str], rows: Sequence[Sequence]) -> dict:

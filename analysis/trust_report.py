@@ -66,10 +66,11 @@ def trust_section(out: Path, dest: Path, figures: bool = True) -> list[str]:
            "Goals: ≥ 95 % within the targets, no misses, at most 25 % of the within-target "
            "answers flagged. A flagged answer goes to the FE in `pennate query`.", ""]
     if "bounds" in s:
-        md += ["| group | histories | bound ≥ true error (coverage) | median bound / error "
-               "(effectivity) | largest |", "|---|---|---|---|---|",
-               *(f"| {g} | {b['histories']} | {b['coverage']:.0%} | "
-                 f"{b['median_effectivity']:.2f} | {b['max_effectivity']:.3g} |"
+        md += ["| group | histories | of them without a bound (outside) | bound ≥ true error "
+               "(coverage) | median bound / error (effectivity) | largest finite |",
+               "|---|---|---|---|---|---|",
+               *(f"| {g} | {b['histories']} | {b['outside']} | {b['coverage']:.0%} | "
+                 f"{b['median_effectivity']:.2f} | {b['max_finite_effectivity']:.3g} |"
                  for g, b in s["bounds"].items()),
                "", "Goals: coverage ≥ 95 % in every group, median effectivity ≤ 10.", ""]
     if figures and rows:

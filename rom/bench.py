@@ -108,11 +108,13 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
 
 def print_bounds(b: dict) -> None:
     """The validation's coverage and effectivity per group (stdout)."""
-    print(f"{'group':<8} {'histories':>9} {'coverage':>9} {'median bound/error':>19} "
-          f"{'largest':>9}   targets: coverage >= 95 %, median <= 10")
+    print(f"{'group':<8} {'histories':>9} {'no bound':>9} {'coverage':>9} "
+          f"{'median bound/error':>19} {'largest finite':>15}   targets: coverage >= 95 %, "
+          f"median <= 10")
     for g, v in b.items():
-        print(f"{g:<8} {v['histories']:>9} {v['coverage']:>9.0%} "
-              f"{v['median_effectivity']:>19.2f} {v['max_effectivity']:>9.3g}", flush=True)
+        print(f"{g:<8} {v['histories']:>9} {v['outside']:>9} {v['coverage']:>9.0%} "
+              f"{v['median_effectivity']:>19.2f} {v['max_finite_effectivity']:>15.3g}",
+              flush=True)
 
 
 def _batch(model, n: int, fe_s: float, table: Table) -> dict:

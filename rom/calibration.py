@@ -1,26 +1,32 @@
 r"""From the indicator to error estimates and upper bounds, calibrated on histories the model
 was not trained on.
 
-For each quantity group (``force``, ``strain``, ``p``: :data:`rom.trust.GROUPS`) a linear
-regression of :math:`y = \log_{10}` (true error) on a few indicator features (:data:`USED`)
-gives the estimate :math:`10^{\hat y}`. The upper bound is a jackknife (leave-one-out)
-conformal bound (Barber, Candès, Ramdas & Tibshirani 2021): :math:`10^{\hat y + \delta}` with
-:math:`\delta` the :math:`\lceil(1-\alpha)(n+1)\rceil`-th smallest of the ``n`` calibration
-histories' leave-one-out residuals :math:`y_i - \hat y_{(-i)}` (the largest where that index
-exceeds ``n``), :math:`\alpha` = :data:`ALPHA`. For a history drawn like the calibration ones
-it covers the true error with probability about :math:`1-\alpha`; and on the calibration
-histories themselves no error exceeds it.
+For each quantity group (``force``, ``strain``, ``p``: :data:`rom.trust.GROUPS`) two linear
+regressions of :math:`y = \log_{10}` (true error) are fitted (:data:`REGRESSIONS`): one on
+the solve's own error indicator (its hyper-reduction and basis parts) and the activation's
+largest rate, one on the history alone (its largest rate, the share of time it falls, the
+step cut-backs it needed). The estimate is the first's :math:`10^{\hat y}`. Each gets a
+jackknife (leave-one-out) conformal bound (Barber, Candès, Ramdas & Tibshirani 2021),
+:math:`10^{\hat y + \delta}` with :math:`\delta` the :math:`\lceil(1-\alpha)(n+1)\rceil`-th
+smallest of the ``n`` calibration histories' leave-one-out residuals :math:`y_i - \hat
+y_{(-i)}` (the largest where that index exceeds ``n``), :math:`\alpha` = :data:`ALPHA`; the
+upper bound is the larger of the two. For a history drawn like the calibration ones each
+covers the true error with probability about :math:`1-\alpha`; on the calibration histories
+themselves no error exceeds either.
 
-Why this and not a Gaussian process: with some twenty calibration histories and several
-features, a process fits its length scales to the few points it has, and its posterior
-variance is small exactly where it has seen data, so its bound was overconfident on new
-histories (measured on the validation set: the strain bound covered 72 % of them). Three
-features and an intercept are what twenty points can determine, and the residual quantile
-makes no assumption on their distribution.
+Why two, and why not a Gaussian process: with some twenty calibration histories, a process
+fits its length scales to the few points it has and its posterior variance is small exactly
+where it has seen data; its bound covered 72 % of the validation histories' strain errors.
+The indicator regression alone, calibrated on the greedy's and the calibration runs'
+histories, covered 74–91 % of their force errors on three trained models: the indicator
+ranks a model's answers well but its scale moves between histories of different kinds. The
+history's own rate and shape carry what it misses (the viscous and f_V errors grow with the
+rate, the falling parts are the hardest), and the larger of the two bounds covered every
+validation error of those models (`rom/ROM.md`).
 
 An answer whose indicators lie beyond what the calibration saw (:data:`RANGE`: the
 indicator's size, the Newton evaluations per step, the cut-backs) is extrapolation of the
-regression: :meth:`ErrorModel.beyond` gives the reasons, and it is not trusted.
+regressions: :meth:`ErrorModel.beyond` gives the reasons, and it is not trusted.
 
 Everything the model needs is plain arrays (the calibration features and errors, the
 coefficients, the quantiles), saved with the reduced model (never pickles).
@@ -36,23 +42,27 @@ import numpy as np
 from .indicator import FEATURES
 from .trust import GROUPS
 
-USED = ("log_hyper", "log_basis", "log_rate")
-"""The features the regression uses: the indicator's hyper-reduction and basis parts and the
-activation's largest rate (viscosity and f_V: the faster, the larger the error)."""
+REGRESSIONS = (("log_hyper", "log_basis", "log_rate"), ("log_rate", "falling", "cutbacks"))
+"""The features of each regression: the indicator's (its hyper-reduction and basis parts and
+the activation's largest rate), which gives the estimate, and the history's (its rate, the
+share of steps it falls, the cut-backs)."""
+assert len({len(fs) for fs in REGRESSIONS}) == 1  # one coefficient array holds them all
+USED = tuple(dict.fromkeys(f for fs in REGRESSIONS for f in fs))
+"""Every feature a regression uses."""
 RANGE = {"log_hyper": "hyper-reduction indicator (log10)",
          "log_basis": "basis indicator (log10)",
          "max_evaluations": "Newton evaluations in a step", "cutbacks": "step cut-backs"}
 """The solve's indicators that must lie within the calibration histories' range."""
 ALPHA = 0.05
 """The bound's miss rate (coverage 1 - ALPHA)."""
-MIN_HISTORIES = len(USED) + 3
+MIN_HISTORIES = max(len(fs) for fs in REGRESSIONS) + 3
 """The fewest calibration histories a fit accepts (parameters + 2 degrees of freedom)."""
 FLOOR = 1e-8  # errors below this are round-off: the regression's floor
 
 
-def _design(X: np.ndarray) -> np.ndarray:
+def _design(X: np.ndarray, features) -> np.ndarray:
     X = np.atleast_2d(np.asarray(X, dtype=float))
-    return np.column_stack([np.ones(len(X)), X[:, [FEATURES.index(f) for f in USED]]])
+    return np.column_stack([np.ones(len(X)), X[:, [FEATURES.index(f) for f in features]]])
 
 
 FILL = ("log_hyper", "log_basis", "log_rate", "max_evaluations")
@@ -100,12 +110,12 @@ def conformal_quantile(residuals: np.ndarray, alpha: float = ALPHA) -> float:
 
 @dataclass
 class ErrorModel:
-    """The calibrated error model: per group the regression's coefficients and ``delta``."""
+    """The calibrated error model: per regression and group the coefficients and ``delta``."""
 
     X: np.ndarray  # (n, len(FEATURES)) calibration features
     Y: np.ndarray  # (n, len(GROUPS)) log10 true errors
-    coef: np.ndarray  # (len(GROUPS), 1 + len(USED))
-    delta: np.ndarray  # (len(GROUPS),) the conformal quantile of the LOO residuals (log10)
+    coef: np.ndarray  # (len(REGRESSIONS), len(GROUPS), 1 + features of the regression)
+    delta: np.ndarray  # (len(REGRESSIONS), len(GROUPS)) conformal LOO quantiles (log10)
 
     @classmethod
     def fit(cls, X: np.ndarray, errors: np.ndarray) -> ErrorModel:
@@ -115,17 +125,22 @@ class ErrorModel:
             raise ValueError(f"the error model needs at least {MIN_HISTORIES} calibration "
                              f"histories, got {X.shape[0]}")
         Y = np.log10(np.maximum(errors, FLOOR))
-        A = _design(X)
-        coef = np.linalg.lstsq(A, Y, rcond=None)[0].T
-        delta = np.array([conformal_quantile(loo_residuals(A, Y[:, g]))
+        coef, delta = [], []
+        for features in REGRESSIONS:
+            A = _design(X, features)
+            coef.append(np.linalg.lstsq(A, Y, rcond=None)[0].T)
+            delta.append([conformal_quantile(loo_residuals(A, Y[:, g]))
                           for g in range(Y.shape[1])])
-        return cls(X, Y, coef, delta)
+        return cls(X, Y, np.array(coef), np.array(delta))
 
     def predict(self, x: np.ndarray) -> tuple[dict[str, float], dict[str, float]]:
-        """``(estimated, upper)`` errors per group of one solve's features ``x``."""
-        mu = self.coef @ _design(x)[0]
-        return ({g: float(10.0 ** mu[i]) for i, g in enumerate(GROUPS)},
-                {g: float(10.0 ** (mu[i] + self.delta[i])) for i, g in enumerate(GROUPS)})
+        """``(estimated, upper)`` errors per group of one solve's features ``x``: the
+        indicator regression's estimate, the larger of the regressions' bounds."""
+        mu = np.array([c @ _design(x, fs)[0] for c, fs in zip(self.coef, REGRESSIONS,
+                                                               strict=True)])
+        up = np.max(mu + self.delta, axis=0)
+        return ({g: float(10.0 ** mu[0, i]) for i, g in enumerate(GROUPS)},
+                {g: float(10.0 ** up[i]) for i, g in enumerate(GROUPS)})
 
     def beyond(self, x: np.ndarray) -> list[str]:
         """Why the solve's features ``x`` lie outside the calibrated range (none: inside)."""
@@ -147,7 +162,14 @@ class ErrorModel:
     def from_arrays(cls, a) -> ErrorModel | None:
         """The error model saved in ``a``, or None where there is none of this kind (a file
         without one, or with an older kind of error model: its answers are not trusted)."""
-        if "cal_coef" not in a:
+        if "cal_coef" not in a or np.asarray(a["cal_coef"]).ndim != 3:
             return None
-        return cls(*(np.asarray(a[k], dtype=float)
-                     for k in ("cal_X", "cal_Y", "cal_coef", "cal_delta")))
+        model = cls(*(np.asarray(a[k], dtype=float)
+                      for k in ("cal_X", "cal_Y", "cal_coef", "cal_delta")))
+        want = (len(REGRESSIONS), model.Y.shape[1])
+        if (model.coef.shape[:2] != want or model.delta.shape != want
+                or model.coef.shape[2] != 1 + max(len(f) for f in REGRESSIONS)
+                or model.X.shape != (model.Y.shape[0], len(FEATURES))):
+            raise ValueError(f"the error model's arrays have inconsistent shapes: coef "
+                             f"{model.coef.shape}, delta {model.delta.shape}, X {model.X.shape}")
+        return model

@@ -118,8 +118,8 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
             add_pair(state, model.solve(name), snap, name)
     if len(state.X) >= MIN_HISTORIES:
         reductor.error_model = ErrorModel.fit(np.stack(state.X), np.stack(state.E))
-        meta["calibration"] = {"histories": state.names, "delta_log10": dict(zip(
-            GROUPS, reductor.error_model.delta.tolist(), strict=True))}
+        meta["calibration"] = {"histories": state.names, "delta_log10": [
+            dict(zip(GROUPS, row, strict=True)) for row in reductor.error_model.delta.tolist()]}
     else:
         reductor.error_model = None
         log.warning(f"only {len(state.X)} histories to calibrate the error model on (at least "

@@ -74,19 +74,22 @@ def _row(model, prof, snap) -> list:
 
 def bounds(rows: list) -> dict:
     """Per group: ``coverage`` (share of histories whose upper bound covers the true error),
-    the ``median_effectivity`` and ``max_effectivity`` (bound / true error), over the
-    histories with a finite, nonzero true error and a bound."""
+    the ``median_effectivity`` and ``max_finite_effectivity`` (bound / true error), over the
+    histories with a finite, nonzero true error and a bound (an infinite one, outside the
+    training envelope or the calibrated range, covers it); ``outside``: how many of them had
+    an infinite bound."""
     out = {}
     for g in GROUPS:
         it, iu = COLUMNS.index(f"true_{g}"), COLUMNS.index(f"upper_{g}")
         true = np.array([r[it] for r in rows], dtype=float)
         upper = np.array([r[iu] for r in rows], dtype=float)
-        ok = np.isfinite(true) & (true > 0) & np.isfinite(upper)
+        ok = np.isfinite(true) & (true > 0) & ~np.isnan(upper)
         eff = upper[ok] / true[ok]
-        out[g] = {"histories": int(ok.sum()),
+        out[g] = {"histories": int(ok.sum()), "outside": int(np.sum(np.isinf(upper[ok]))),
                   "coverage": float(np.mean(eff >= 1.0)) if ok.any() else float("nan"),
                   "median_effectivity": float(np.median(eff)) if ok.any() else float("nan"),
-                  "max_effectivity": float(np.max(eff)) if ok.any() else float("nan")}
+                  "max_finite_effectivity": float(np.max(eff[np.isfinite(eff)], initial=np.nan))
+                  if ok.any() else float("nan")}
     return out
 
 

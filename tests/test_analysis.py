@@ -251,6 +251,27 @@ def test_verdict_rule():
     assert verdict({"a": True, "b": True}) == "holds"
     assert verdict({"a": True, "b": False}) == "partly"
     assert verdict({"a": False}) == "does not hold"
+    # a check within 1 % of its threshold decides nothing: it is borderline
+    assert verdict({"a": True, "b": False}, {"b": -4e-5}) == "borderline"
+    assert verdict({"a": False, "b": False}, {"b": -4e-5}) == "does not hold"
+    assert verdict({"a": True, "b": False, "c": False}, {"b": -4e-5}) == "partly"
+
+
+def test_a_score_on_its_threshold_is_borderline_with_its_margin():
+    """Claim 5(b) scored 0.79997 against 0.8 (round-off of the ranks could flip it): it is
+    reported borderline with its margin, not failed; a score 2 % off is decided."""
+    from analysis.claims import BORDER, _make, margin
+
+    assert margin(0.79997, 0.8, True) == pytest.approx(-3.75e-5)
+    assert margin(0.1, 0.2, False) == pytest.approx(0.5)
+    near = _make(5, "m", {}, {"(b) x = 0.79997 >= 0.8": False, "(c) y >= 0.8": True},
+                 margins={"(b) x = 0.79997 >= 0.8": margin(0.79997, 0.8, True),
+                          "(c) y >= 0.8": margin(0.95, 0.8, True)})
+    assert near.verdict == "borderline" and list(near.borderline) == ["(b) x = 0.79997 >= 0.8"]
+    assert "borderline: (b) x = 0.79997 >= 0.8 (margin -0.004%)" in near.why
+    far = _make(5, "m", {}, {"(b) x >= 0.8": False},
+                margins={"(b) x >= 0.8": margin(0.8 * (1 - 2 * BORDER), 0.8, True)})
+    assert far.verdict == "does not hold" and not far.borderline
 
 
 def test_claim_1():
@@ -323,7 +344,7 @@ def test_all_claims_run_on_real_results(tiny_out):
     res = load_all(out)
     claims = all_claims(res)
     assert [c.number for c in claims] == [1, 2, 3, 4, 5]
-    assert all(c.verdict in ("holds", "partly", "does not hold") for c in claims)
+    assert all(c.verdict in ("holds", "borderline", "partly", "does not hold") for c in claims)
     assert claims[3].verdict == "holds"
 
 

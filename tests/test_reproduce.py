@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 
 import pytest
 
@@ -64,3 +65,96 @@ def test_reduced_model_outputs(out):
     assert float(next(r for r in force if r["profile"] == "L_A0.5")["error"]) < 0.01
     md = (out / "report" / "report.md").read_text()
     assert "Cross-validation" in md and "speed" in md.lower()
+
+
+E2E_ROM = {"training": ["L_A0.5", "NL10_A0.1"], "modes": 8, "indicator_modes": 4,
+           "greedy_budget": 0, "calibration_runs": 0}
+"""The ``e2e`` fixture's reduced-model settings (conftest), for a configuration file."""
+
+
+def _toml(tables: dict) -> str:
+    """A TOML file of flat tables of numbers and lists of strings."""
+    out = []
+    for name, table in tables.items():
+        out.append(f"[{name}]")
+        out += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    return "\n".join(out) + "\n"
+
+
+_TIMING = re.compile(r"(\d[\d,]*(?:\.\d+)?)(\s?(?:s|ms|×|x)\b)")
+
+
+def _comparable(path):
+    """A file's content for comparison, its run's timings taken out: JSON without its wall
+    times (``speed.json`` is timings only: its keys), CSV without wall-time columns, the
+    report's text with the numbers of seconds and speed-ups masked, a PDF without its creation
+    date; anything else as bytes."""
+    from .test_sweep import _without_wall_times
+
+    if path.name == "speed.json":
+        return sorted(json.loads(path.read_text()))
+    if path.suffix in (".json", ".csv") and path.name != "correlations.csv":
+        got = _without_wall_times(path)
+        if path.suffix == ".csv":
+            rows = got if isinstance(got, list) else list(csv.reader(path.read_text().splitlines()))
+            keep = [i for i, h in enumerate(rows[0]) if not h.endswith("_s")]
+            return [[r[i] for i in keep] for r in rows]
+        return got
+    if path.suffix in (".md", ".html"):
+        return _TIMING.sub(r"N\2", path.read_text())
+    if path.suffix == ".pdf":
+        return re.sub(rb"/CreationDate \(D:[^)]*\)", b"", path.read_bytes())
+    if path.suffix == ".npz":
+        import numpy as np
+
+        with np.load(path) as f:
+            arrays = {k: f[k] for k in f.files if k != "meta"}
+            meta = json.loads(str(f["meta"])) if "meta" in f.files else None
+        if meta is not None:
+            meta = {k: v for k, v in meta.items() if "wall" not in k and "time" not in k}
+            meta.pop("content_sha256", None)  # over the timings too
+        return meta, {k: v.tobytes() for k, v in arrays.items()}
+    return path.read_bytes()
+
+
+@pytest.mark.slow  # four runs of the coarse main job in new processes: 3-5 min
+def test_reproduce_killed_three_times_resumes_to_the_same_files(tmp_path):
+    """`pennate reproduce` killed with SIGKILL at three random points and run again after
+    each: the outputs equal an uninterrupted run's, every file of them (its run's timings
+    apart), and no staging or temporary file is left."""
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from .conftest import E2E_PROFILES
+    from .helpers import COARSE_MESH
+
+    toml = tmp_path / "coarse.toml"
+    toml.write_text(_toml({"mesh": COARSE_MESH, "time": {"steps": 8}, "rom": E2E_ROM}))
+
+    def cmd(out):
+        return [sys.executable, "-m", "analysis.cli", "reproduce", "--config", str(toml),
+                "--profiles", E2E_PROFILES, "--jobs", "1", "--out", str(out)]
+
+    whole = tmp_path / "whole"
+    t0 = time.monotonic()
+    subprocess.run(cmd(whole), check=True, capture_output=True, timeout=600)
+    wall = time.monotonic() - t0
+    killed = tmp_path / "killed"
+    rng = random.Random(20261221)
+    for k in range(3):
+        proc = subprocess.Popen(cmd(killed), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(0.1, 0.9) * wall * (k + 1) / 3)  # later each time: it resumes
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    subprocess.run(cmd(killed), check=True, capture_output=True, timeout=600)
+    a = {p.relative_to(whole): p for p in whole.rglob("*") if p.is_file()}
+    b = {p.relative_to(killed): p for p in killed.rglob("*") if p.is_file()}
+    assert sorted(a) == sorted(b)
+    for rel, p in a.items():
+        assert _comparable(p) == _comparable(b[rel]), rel
+    assert not [p for p in killed.rglob(".*")]
+    assert not [p for p in killed.rglob("*.tmp*")]

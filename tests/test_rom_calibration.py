@@ -9,7 +9,7 @@ from rom.calibration import (
     ALPHA,
     FILL,
     MIN_HISTORIES,
-    USED,
+    REGRESSIONS,
     ErrorModel,
     conformal_quantile,
     loo_residuals,
@@ -24,7 +24,7 @@ def _draw(n: int, rng, noise: float = 0.3):
     """Features and errors of ``n`` histories: log10 error linear in the used features plus
     heavy-tailed (Student t, 3 dof) noise, so the bound cannot lean on normality."""
     X = rng.normal(size=(n, len(FEATURES)))
-    cols = X[:, [FEATURES.index(f) for f in USED]]
+    cols = X[:, [FEATURES.index(f) for f in REGRESSIONS[0]]]
     truth = np.array([[0.5, -0.2, 0.1], [0.3, 0.4, 0.0], [-0.1, 0.2, 0.6]])
     logs = -3.0 + cols @ truth.T + noise * rng.standard_t(3, size=(n, len(GROUPS)))
     return X, 10.0 ** logs
@@ -70,20 +70,37 @@ def test_bounds_cover_new_draws_at_the_promised_rate():
     assert np.all(coverage >= 0.93), coverage
 
 
-def test_the_old_gaussian_process_bound_was_overconfident_on_the_same_draws():
-    """The control: a bound of the fit's own residual spread times a normal quantile (what
-    a Gaussian posterior with a small variance gives) covers the heavy-tailed draws less."""
+def test_a_normal_quantile_of_the_residual_spread_was_overconfident_on_the_same_draws():
+    """The control: the indicator regression's bound from its residual spread times a normal
+    quantile (what a Gaussian posterior with a small variance gives) covers the heavy-tailed
+    draws less than the conformal one."""
     rng = np.random.default_rng(7)
     X, E = _draw(21, rng)
     model = ErrorModel.fit(X, E)
     Xn, En = _draw(2000, rng)
-    A = np.column_stack([np.ones(len(X)), X[:, [FEATURES.index(f) for f in USED]]])
-    sd = np.std(np.log10(E) - A @ model.coef.T, axis=0, ddof=A.shape[1])
-    mu = np.column_stack([np.ones(len(Xn)), Xn[:, [FEATURES.index(f) for f in USED]]]) @ \
-        model.coef.T
+    cols = [FEATURES.index(f) for f in REGRESSIONS[0]]
+    A = np.column_stack([np.ones(len(X)), X[:, cols]])
+    sd = np.std(np.log10(E) - A @ model.coef[0].T, axis=0, ddof=A.shape[1])
+    mu = np.column_stack([np.ones(len(Xn)), Xn[:, cols]]) @ model.coef[0].T
     naive = np.mean(10 ** (mu + 1.645 * sd) >= En, axis=0)
-    conformal = np.mean(10 ** (mu + model.delta) >= En, axis=0)
+    conformal = np.mean(10 ** (mu + model.delta[0]) >= En, axis=0)
     assert np.all(conformal > naive)
+
+
+def test_the_bound_is_the_larger_of_the_two_regressions():
+    """An error that grows with the history's rate, not with the indicator: the history
+    regression's bound covers it where the indicator's alone does not."""
+    rng = np.random.default_rng(11)
+    X = rng.normal(size=(40, len(FEATURES)))
+    rate = X[:, FEATURES.index("log_rate")]
+    logs = -3.0 + 0.8 * np.where(rate > 0, rate, 0.0)[:, None] + 0.05 * rng.normal(size=(40, 3))
+    model = ErrorModel.fit(X[:25], 10.0 ** logs[:25])
+    for x in X[25:]:
+        mu = np.array([c @ np.r_[1.0, x[[FEATURES.index(f) for f in fs]]]
+                       for c, fs in zip(model.coef, REGRESSIONS, strict=True)])
+        up = model.predict(x)[1]
+        assert all(np.log10(up[g]) == pytest.approx(np.max(mu[:, i] + model.delta[:, i]))
+                   for i, g in enumerate(GROUPS))
 
 
 def test_calibrated_range_and_arrays():
@@ -100,6 +117,9 @@ def test_calibrated_range_and_arrays():
     again = ErrorModel.from_arrays(model.arrays())
     assert again.predict(X[0]) == model.predict(X[0])
     assert ErrorModel.from_arrays({"cal_X": X, "cal_theta": np.ones((3, 3))}) is None
+    bad = dict(model.arrays(), cal_delta=np.ones((2, 2)))
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        ErrorModel.from_arrays(bad)
     with pytest.raises(ValueError, match=f"at least {MIN_HISTORIES}"):
         ErrorModel.fit(X[:-1], E[:-1])
 
@@ -143,3 +163,20 @@ def test_space_filling_picks_spread_the_calibration_and_are_stable():
     assert space_filling(existing, pool * (1 + 1e-12), 6) == picks
     assert space_filling(np.empty((0, len(FEATURES))), pool, 30) == \
         space_filling(np.empty((0, len(FEATURES))), pool, 30)[:20]
+
+
+def test_validation_coverage_counts_no_bound_as_covering():
+    """Outside the envelope an answer has no bound (infinite): it covers any error, and the
+    summary says how many there were; a history without an error (no activation) is left
+    out."""
+    from rom.validate import COLUMNS, bounds
+
+    def row(true, upper):
+        r = [0.0] * len(COLUMNS)
+        for g in GROUPS:
+            r[COLUMNS.index(f"true_{g}")], r[COLUMNS.index(f"upper_{g}")] = true, upper
+        return r
+
+    b = bounds([row(1e-3, 2e-3), row(1e-3, 5e-4), row(1e-3, np.inf), row(0.0, 1e-3)])
+    assert b["force"] == {"histories": 3, "outside": 1, "coverage": pytest.approx(2 / 3),
+                          "median_effectivity": 2.0, "max_finite_effectivity": 2.0}

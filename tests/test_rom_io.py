@@ -85,8 +85,8 @@ def _rewrite(path, out, **changes):
 def _error_model_arrays(n_features=10, n=6, groups=3):
     rng = np.random.default_rng(3)
     X = rng.random((n, n_features))
-    return {"cal_X": X, "cal_Y": rng.random((n, groups)), "cal_coef": rng.random((groups, 4)),
-            "cal_delta": np.ones(groups)}
+    return {"cal_X": X, "cal_Y": rng.random((n, groups)), "cal_coef": rng.random((2, groups, 4)),
+            "cal_delta": np.ones((2, groups))}
 
 
 def test_a_changed_model_file_is_refused_and_an_unhashed_one_loses_its_error_model(

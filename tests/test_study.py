@@ -91,7 +91,7 @@ def test_two_variant_study(study):
     assert len(rows) == 2 * 5
     assert {r["label"] for r in rows} == {"default", "fibre.sigma_max=25"}
     assert {r["fibre.sigma_max"] for r in rows} == {"30", "25"}
-    assert {r["verdict"] for r in rows} <= {"holds", "partly", "does not hold"}
+    assert {r["verdict"] for r in rows} <= {"holds", "borderline", "partly", "does not hold"}
     assert all(json.loads(r["measured"]) for r in rows)
     assert all(len(r["checks"]) == int(r["passed"].split("/")[1]) for r in rows)
     for ext in ("png", "pdf"):
