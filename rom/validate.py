@@ -85,11 +85,12 @@ def bounds(rows: list) -> dict:
         upper = np.array([r[iu] for r in rows], dtype=float)
         ok = np.isfinite(true) & (true > 0) & ~np.isnan(upper)
         eff = upper[ok] / true[ok]
+        finite = eff[np.isfinite(eff)]
         out[g] = {"histories": int(ok.sum()), "outside": int(np.sum(np.isinf(upper[ok]))),
                   "coverage": float(np.mean(eff >= 1.0)) if ok.any() else float("nan"),
                   "median_effectivity": float(np.median(eff)) if ok.any() else float("nan"),
-                  "max_finite_effectivity": float(np.max(eff[np.isfinite(eff)], initial=np.nan))
-                  if ok.any() else float("nan")}
+                  "max_finite_effectivity": float(np.max(finite)) if finite.size
+                  else float("nan")}
     return out
 
 
