@@ -133,14 +133,27 @@ class ErrorModel:
                           for g in range(Y.shape[1])])
         return cls(X, Y, np.array(coef), np.array(delta))
 
+    def bounds(self, x: np.ndarray) -> np.ndarray:
+        """(len(REGRESSIONS), len(GROUPS)): each regression's log10 estimate and log10 upper
+        bound, stacked ``(estimates, uppers)``."""
+        mu = np.array([c @ _design(x, fs)[0] for c, fs in zip(self.coef, REGRESSIONS,
+                                                               strict=True)])
+        return np.stack([mu, mu + self.delta])
+
     def predict(self, x: np.ndarray) -> tuple[dict[str, float], dict[str, float]]:
         """``(estimated, upper)`` errors per group of one solve's features ``x``: the
         indicator regression's estimate, the larger of the regressions' bounds."""
-        mu = np.array([c @ _design(x, fs)[0] for c, fs in zip(self.coef, REGRESSIONS,
-                                                               strict=True)])
-        up = np.max(mu + self.delta, axis=0)
+        mu, up = self.bounds(x)
+        top = np.max(up, axis=0)
         return ({g: float(10.0 ** mu[0, i]) for i, g in enumerate(GROUPS)},
-                {g: float(10.0 ** up[i]) for i, g in enumerate(GROUPS)})
+                {g: float(10.0 ** top[i]) for i, g in enumerate(GROUPS)})
+
+    def indicator_upper(self, x: np.ndarray) -> dict[str, float]:
+        """The indicator regression's upper bound alone: what training can lower (the
+        history regression's bound depends on the history only), which the greedy ranks
+        candidates by."""
+        up = self.bounds(x)[1][0]
+        return {g: float(10.0 ** up[i]) for i, g in enumerate(GROUPS)}
 
     def beyond(self, x: np.ndarray) -> list[str]:
         """Why the solve's features ``x`` lie outside the calibrated range (none: inside)."""

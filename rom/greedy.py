@@ -119,9 +119,10 @@ def informative(snap: Snapshots) -> bool:
 
 
 def _score(sol, model: ErrorModel | None) -> float:
-    """How far a screened answer may be off, relative to its targets (> 1: beyond them).
-    Without an error model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1).
-    An activation that stays at zero scores 0: its answer is the rest state, exactly."""
+    """How far a screened answer may be off, relative to its targets (> 1: beyond them), by
+    the indicator regression's bound (:meth:`~rom.calibration.ErrorModel.indicator_upper`:
+    what more training can lower; the history regression's cannot be). Without an error
+    model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1). An activation that stays at zero scores 0: its answer is the rest state, exactly."""
     if not np.any(sol.history.activation > 0):
         return 0.0
     if not sol.all_converged or sol.estimate is None or not sol.estimate.indicators:
@@ -129,7 +130,7 @@ def _score(sol, model: ErrorModel | None) -> float:
     if model is None:
         f = sol.estimate.indicators
         return 10.0 ** max(f["log_hyper"], f["log_basis"]) / 1e-3
-    upper = model.predict(vector(sol.estimate.indicators))[1]  # the regression's, finite
+    upper = model.indicator_upper(vector(sol.estimate.indicators))  # what training lowers
     return max(upper[g] / GROUP_TARGETS[g] for g in GROUPS)
 
 
