@@ -81,19 +81,35 @@ def _toml(tables: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-_TIMING = re.compile(r"(\d[\d,]*(?:\.\d+)?)(\s?(?:s|ms|×|x)\b)")
+_TIMING = re.compile(r"(\d[\d,]*(?:\.\d+)?)(\s?(?:(?:s|ms|x)\b|×))")
 
 
-def _comparable(path):
+def _speed_tokens(*outs) -> re.Pattern:
+    """The numbers of the runs' ``rom/speed.json`` as the report formats them (a table of
+    them, the speed-up in its summary, the share of the target), as one pattern."""
+    tokens = set()
+    for out in outs:
+        for v in json.loads((out / "rom" / "speed.json").read_text()).values():
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                tokens |= {f"{v:.3g}", f"{v:,.0f}", f"{v:.1f}", f"{v:.0%}"}
+    alts = "|".join(sorted((re.escape(t) for t in tokens), key=len, reverse=True))
+    return re.compile(rf"(?<![\w.])({alts})(?![\w.])")
+
+
+def _comparable(path, speed: re.Pattern | None = None):
     """A file's content for comparison, its run's timings taken out: JSON without its wall
     times (``speed.json`` is timings only: its keys), CSV without wall-time columns, the
-    report's text with the numbers of seconds and speed-ups masked, a PDF without its creation
-    date; anything else as bytes."""
+    report's text with the numbers of seconds and speed-ups masked (and the numbers of the
+    runs' ``speed`` pattern), a PDF without its creation date; anything else as bytes."""
     from .test_sweep import _without_wall_times
 
     if path.name == "speed.json":
         return sorted(json.loads(path.read_text()))
-    if path.suffix in (".json", ".csv") and path.name != "correlations.csv":
+    if path.suffix == ".json":
+        data = json.loads(path.read_text())
+        return {k: v for k, v in data.items() if "wall" not in k} if isinstance(data, dict) \
+            else data
+    if path.suffix == ".csv" and path.name != "correlations.csv":
         got = _without_wall_times(path)
         if path.suffix == ".csv":
             rows = got if isinstance(got, list) else list(csv.reader(path.read_text().splitlines()))
@@ -101,7 +117,9 @@ def _comparable(path):
             return [[r[i] for i in keep] for r in rows]
         return got
     if path.suffix in (".md", ".html"):
-        return _TIMING.sub(r"N\2", path.read_text())
+        text = _TIMING.sub(r"N\2", path.read_text())
+        text = re.sub(r"\d+(\.\d+)?(%| times) of the target", "N of the target", text)
+        return speed.sub("N", text) if speed is not None else text
     if path.suffix == ".pdf":
         return re.sub(rb"/CreationDate \(D:[^)]*\)", b"", path.read_bytes())
     if path.suffix == ".npz":
@@ -154,7 +172,8 @@ def test_reproduce_killed_three_times_resumes_to_the_same_files(tmp_path):
     a = {p.relative_to(whole): p for p in whole.rglob("*") if p.is_file()}
     b = {p.relative_to(killed): p for p in killed.rglob("*") if p.is_file()}
     assert sorted(a) == sorted(b)
+    speed = _speed_tokens(whole, killed)
     for rel, p in a.items():
-        assert _comparable(p) == _comparable(b[rel]), rel
+        assert _comparable(p, speed) == _comparable(b[rel], speed), rel
     assert not [p for p in killed.rglob(".*")]
     assert not [p for p in killed.rglob("*.tmp*")]

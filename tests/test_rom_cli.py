@@ -56,6 +56,36 @@ def test_query_matches_fe_columns_and_records_its_source(trained):
     assert res.lines()[0].startswith("NL10_A0.3: peak force")
 
 
+def test_a_deliberately_bad_model_is_not_trusted_and_its_bound_covers_its_error(
+        trained, tmp_path, capsys):
+    """A model of 2 modes, trained and calibrated as any other: a query is not trusted, its
+    upper bound covers the error measured against the FE, and the FE answers; with
+    `--no-fallback` the command exits with status 1 and says UNTRUSTED."""
+    from analysis.cli import main
+
+    fom, out = trained
+    bad = tmp_path / "bad"
+    (bad / "fe").mkdir(parents=True)
+    for p in (out / "fe").iterdir():
+        (bad / "fe" / p.name).symlink_to(p, target_is_directory=True)
+    settings = RomSettings.from_config(fom.cfg).replace(modes=2, indicator_modes=2,
+                                                        greedy_budget=0, calibration_runs=0)
+    train(fom, bad, settings)
+    res = query(fom, "NL5_A0.5", rom_path(bad), tmp_path, verify=True)
+    assert not res.solution.estimate.trusted and res.source == "fe"
+    assert res.errors["force"] > 0.01  # bad indeed: beyond the force target
+    upper = res.solution.estimate.upper
+    for g, qs in (("force", ("force",)), ("p", ("p",)), ("strain", ("e1", "gmax", "evol"))):
+        assert max(res.errors[q] for q in qs) <= upper[g], (g, upper)
+    toml = tmp_path / "coarse.toml"
+    toml.write_text("[mesh]\n" + "".join(f"{k} = {v}\n" for k, v in fom.cfg["mesh"].items())
+                    + f"[time]\nsteps = {fom.times().size - 1}\n")
+    capsys.readouterr()
+    status = main(["query", "--profile", "NL5_A0.5", "--rom", str(rom_path(bad)), "--out",
+                   str(tmp_path), "--config", str(toml), "--no-fallback", "--local"])
+    assert status == 1 and "UNTRUSTED" in capsys.readouterr().out
+
+
 def test_an_untrusted_answer_goes_to_the_fe(trained, tmp_path):
     """A model without an error model can never be trusted: the query runs the FE (and
     writes its answer); with --no-fallback it returns the reduced answer, marked."""
