@@ -122,7 +122,8 @@ def _score(sol, model: ErrorModel | None) -> float:
     """How far a screened answer may be off, relative to its targets (> 1: beyond them), by
     the indicator regression's bound (:meth:`~rom.calibration.ErrorModel.indicator_upper`:
     what more training can lower; the history regression's cannot be). Without an error
-    model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1). An activation that stays at zero scores 0: its answer is the rest state, exactly."""
+    model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1). An activation that
+    stays at zero scores 0: its answer is the rest state, exactly."""
     if not np.any(sol.history.activation > 0):
         return 0.0
     if not sol.all_converged or sol.estimate is None or not sol.estimate.indicators:
