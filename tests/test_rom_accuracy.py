@@ -25,6 +25,38 @@ def trained():
     return fom, train, reductor, meta
 
 
+MEASURED = {
+    "NL10_A0.3": {"force": 2.259e-3, "p": 4.317e-3, "e1": 9.485e-5, "gmax": 9.587e-5,
+                  "evol": 5.446e-5},
+    "NL5_A0.7": {"force": 1.564e-3, "p": 2.365e-3, "e1": 2.066e-3, "gmax": 2.116e-3,
+                 "evol": 7.882e-4},
+    "L_A0.5": {"force": 7.717e-4, "p": 7.773e-4, "e1": 7.096e-6, "gmax": 7.175e-6,
+               "evol": 1.294e-5},
+    "risefall:A0=0.6,peak=0.5": {"force": 1.366e-2, "p": 1.775e-2, "e1": 2.272e-4,
+                                 "gmax": 2.296e-4, "evol": 1.705e-4},
+    "step:A0=0.5,onset=0.4,rise=0.08": {"force": 3.107e-4, "p": 1.028e-3, "e1": 2.307e-4,
+                                        "gmax": 2.319e-4, "evol": 2.080e-4},
+    "rhr:A0=0.6,ramp=0.25,hold=0.35,release=0.25": {"force": 2.080e-2, "p": 2.721e-2,
+                                                    "e1": 3.320e-4, "gmax": 3.360e-4,
+                                                    "evol": 2.326e-4},
+    "random:seed=7": {"force": 2.652e-3, "p": 2.233e-3, "e1": 2.556e-4, "gmax": 2.532e-4,
+                      "evol": 5.011e-4},
+}
+"""The worst errors of this coarse model (20 steps, the default settings, trained on the six
+Table-4 profiles alone: no greedy), measured once on this code: the guards below hold each
+answer to a multiple of them, so that a change that makes the reduced model worse fails."""
+HELD_OUT_FACTOR = 3.0  # the held-out Table-4 profiles: about 3x the measured error
+WHAT_IF_FACTOR = 1.5  # the what-if histories: about 1.5x
+
+
+def _worst(trained, name):
+    fom, _, reductor, _ = trained
+    prof = get_profile(name)
+    sol = reductor.reduce().solve(prof)
+    assert sol.all_converged, name
+    return summary(output_errors(sol.history, fe_snapshots(fom, prof).history))
+
+
 def test_default_settings_are_within_the_targets_on_held_out_profiles(trained):
     fom, _, reductor, meta = trained
     settings = RomSettings.from_config(fom.cfg)
@@ -32,13 +64,24 @@ def test_default_settings_are_within_the_targets_on_held_out_profiles(trained):
     kept = int(np.sum(sv > settings.pod_rtol * sv[0]))  # what the POD's tolerance allows
     # the default modes, or (this coarse model's fewer snapshots) all that the tolerance keeps
     assert meta["modes"] == min(settings.modes, kept - settings.indicator_modes)
-    rom = reductor.reduce()
     for name in HELD_OUT:
-        sol = rom.solve(name)
-        assert sol.all_converged, name
-        worst = summary(output_errors(sol.history, fe_snapshots(fom, name).history))
+        worst = _worst(trained, name)
         bad = {q: worst[q] for q, bound in TARGETS.items() if not worst[q] <= bound}
         assert not bad, (name, bad)
+        loose = {q: worst[q] for q in TARGETS if worst[q] > HELD_OUT_FACTOR * MEASURED[name][q]}
+        assert not loose, (name, loose)
+
+
+@pytest.mark.parametrize("name", [n for n in MEASURED if ":" in n])
+def test_what_if_histories_stay_at_their_measured_errors(trained, name):
+    """Histories that fall, step, hold and wander, which a Table-4-only training never saw
+    (the rise-fall's force is 1.4 % off, the ramp-hold-release's 2.1 %: beyond the 1 %
+    target, which the greedy's training meets on the default model): each guarded at about
+    1.5x its measured errors, so that a change that makes them worse fails."""
+    worst = _worst(trained, name)
+    loose = {q: (worst[q], MEASURED[name][q]) for q in TARGETS
+             if worst[q] > WHAT_IF_FACTOR * MEASURED[name][q]}
+    assert not loose, loose
 
 
 def test_a_csv_history_that_falls(trained, tmp_path):
@@ -51,21 +94,6 @@ def test_a_csv_history_that_falls(trained, tmp_path):
     assert sol.all_converged
     same = rom.solve(get_profile(str(path))(rom.times))
     np.testing.assert_array_equal(sol.history.force, same.history.force)
-
-
-@pytest.mark.xfail(strict=True, reason="issue 10: no falling history in the default training; "
-                   "measured force error 1.03 % against the 1 % target")
-def test_a_history_that_falls_is_within_the_force_target(trained):
-    fom, _, reductor, _ = trained
-    spec = "csv"  # the same rise and fall, as values on the model's grid
-    a = np.interp(fom.times(), [0.0, 0.5, 1.0], [0.0, 0.6, 0.1])
-    sol = reductor.reduce().solve(a)
-    from fullfe.profiles import Profile
-
-    prof = Profile(name=spec, family="csv", A0=0.6, times=(0.0, 0.5, 1.0),
-                   values=(0.0, 0.6, 0.1))
-    fe = fe_snapshots(fom, prof)
-    assert summary(output_errors(sol.history, fe.history))["force"] <= TARGETS["force"]
 
 
 def test_fibre_and_rest_contributions_cancel_only_in_sum(trained):
