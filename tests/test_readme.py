@@ -94,3 +94,15 @@ def test_the_check_of_commands_catches_a_wrong_one():
     assert _commands("`pennate fe --out x` and\n```bash\npennate report --out x  # c\n```") \
         == ["pennate report --out x", "pennate fe --out x"]
     assert MACHINE.search("measured in /work/rn3 here") and not MACHINE.search("out/rom/x")
+
+
+def test_ci_runs_the_readmes_test_command_and_lets_nothing_skip_quietly():
+    """`.ci/run` runs what the README says (`ruff check .`, `pytest -q`), sets `CI=true` so
+    that a missing browser, Dash or Dask fails instead of skipping, and shows a failed
+    browser install instead of hiding it."""
+    ci = (ROOT / ".ci" / "run").read_text()
+    readme = README.read_text()
+    assert "export CI=true" in ci and "set -euo pipefail" in ci
+    assert "ruff check ." in ci and ci.rstrip().endswith("python -m pytest -q")
+    assert "ruff check . && pytest -q" in readme
+    assert 'echo "$log"' in ci and ">/dev/null 2>&1 ||" not in ci
