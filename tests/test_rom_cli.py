@@ -211,3 +211,35 @@ def test_compile_seconds_are_the_first_solve_less_a_warm_one_never_negative():
     assert compile_seconds(model, "L_A0.1", 5.25) == 5.0
     walls = iter([0.30, 0.31])
     assert compile_seconds(model, "L_A0.1", 0.29) == 0.0
+
+
+def test_a_small_validation_reports_no_misses_and_its_bounds(trained, tmp_path):
+    """`pennate bench rom --validate`'s validation, small (six histories of the validation
+    set and the oscillating ones beyond the training, on the coarse model): no answer outside
+    the targets is trusted, the summary says how many were flagged, and the
+    summary's coverage is the rows' (an infinite bound, outside the envelope, covers any, and
+    such an answer is never trusted). On the calibration histories themselves every error
+    lies under its bound."""
+    from rom.calibration import ErrorModel
+    from rom.validate import validate
+
+    fom, out = trained
+    work = tmp_path / "v"
+    (work / "rom").mkdir(parents=True)
+    model = load_rom(out)
+    summary = validate(model, fom, work, n=6, jobs=2)
+    assert summary["histories"] == 10 and summary["misses"] == 0
+    assert summary["converged"] == 10
+    rows = list(csv.DictReader(open(work / "rom" / "validation" / "validation.csv")))
+    assert {r["history"] for r in rows} >= {"sine_A0.8_f4", "sine_A0.6_f12"}
+    for g, b in summary["bounds"].items():  # what the summary says is what the rows hold
+        true = np.array([float(r[f"true_{g}"]) for r in rows])
+        upper = np.array([float(r[f"upper_{g}"]) for r in rows])
+        assert b["outside"] == int(np.sum(np.isinf(upper) & (true > 0)))
+        assert b["coverage"] == pytest.approx(np.mean((upper >= true)[true > 0]))
+        assert all(r["trusted"] == "False" for r, u in zip(rows, upper, strict=True)
+                   if np.isinf(u))  # no bound: never trusted
+    em: ErrorModel = model.reductor.error_model
+    for x, e in zip(em.X, 10.0 ** em.Y, strict=True):
+        up = em.predict(x)[1]
+        assert all(e[i] <= up[g] * (1 + 1e-9) for i, g in enumerate(("force", "strain", "p")))
