@@ -47,8 +47,6 @@ REGRESSIONS = (("log_hyper", "log_basis", "log_rate"), ("log_rate", "falling", "
 the activation's largest rate), which gives the estimate, and the history's (its rate, the
 share of steps it falls, the cut-backs)."""
 assert len({len(fs) for fs in REGRESSIONS}) == 1  # one coefficient array holds them all
-USED = tuple(dict.fromkeys(f for fs in REGRESSIONS for f in fs))
-"""Every feature a regression uses."""
 RANGE = {"log_hyper": "hyper-reduction indicator (log10)",
          "log_basis": "basis indicator (log10)",
          "max_evaluations": "Newton evaluations in a step", "cutbacks": "step cut-backs"}
@@ -84,9 +82,10 @@ def space_filling(existing: np.ndarray, pool: np.ndarray, k: int) -> list[int]:
             else np.full(len(P), np.inf))
     picks: list[int] = []
     for _ in range(min(k, len(P))):
-        i = int(np.argmax(np.where(np.isin(np.arange(len(P)), picks), -np.inf, near)))
+        i = int(np.argmax(near))
         picks.append(i)
         near = np.minimum(near, np.linalg.norm(P - P[i], axis=1))
+        near[picks] = -np.inf  # a pick is never picked again
     return picks
 
 

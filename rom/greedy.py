@@ -204,10 +204,11 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     env = getattr(reductor, "envelope", {}) or {}
     usable = [s for s in pool if scores[s] > 0 and np.isfinite(scores[s])
               and not beyond(sols[s].history.activation, sols[s].history.times, env)]
-    X = np.stack([vector(sols[s].estimate.indicators) for s in usable]) if usable else None
-    order = space_filling(np.stack(state.X) if state.X else np.empty((0, len(FEATURES))), X,
-                          settings.calibration_runs) if usable else []
-    picks = [usable[i] for i in order]
+    if not usable:
+        return []
+    existing = np.stack(state.X) if state.X else np.empty((0, len(FEATURES)))
+    X = np.stack([vector(sols[s].estimate.indicators) for s in usable])
+    picks = [usable[i] for i in space_filling(existing, X, settings.calibration_runs)]
     added = []
     for spec, name, snap in _fe_runs(fom, Path(out) / "rom" / "calibration", picks, jobs,
                                      "calibration"):

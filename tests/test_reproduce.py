@@ -101,21 +101,16 @@ def _comparable(path, speed: re.Pattern | None = None):
     times (``speed.json`` is timings only: its keys), CSV without wall-time columns, the
     report's text with the numbers of seconds and speed-ups masked (and the numbers of the
     runs' ``speed`` pattern), a PDF without its creation date; anything else as bytes."""
-    from .test_sweep import _without_wall_times
-
     if path.name == "speed.json":
         return sorted(json.loads(path.read_text()))
     if path.suffix == ".json":
         data = json.loads(path.read_text())
         return {k: v for k, v in data.items() if "wall" not in k} if isinstance(data, dict) \
             else data
-    if path.suffix == ".csv" and path.name != "correlations.csv":
-        got = _without_wall_times(path)
-        if path.suffix == ".csv":
-            rows = got if isinstance(got, list) else list(csv.reader(path.read_text().splitlines()))
-            keep = [i for i, h in enumerate(rows[0]) if not h.endswith("_s")]
-            return [[r[i] for i in keep] for r in rows]
-        return got
+    if path.suffix == ".csv":
+        rows = list(csv.reader(path.read_text().splitlines()))
+        keep = [i for i, h in enumerate(rows[0]) if "wall" not in h]
+        return [[r[i] for i in keep] for r in rows]
     if path.suffix in (".md", ".html"):
         text = _TIMING.sub(r"N\2", path.read_text())
         text = re.sub(r"\d+(\.\d+)?(%| times) of the target", "N of the target", text)
