@@ -10,24 +10,23 @@ a run, the results loader, the reduced model and the error measures.
     summary(output_errors(sol.history, h))           # how far apart
 """
 
-from fullfe.config import load_config as load_config
-from fullfe.history import COLUMNS as COLUMNS
-from fullfe.history import QUANTITIES as QUANTITIES
-from fullfe.history import ROI_NAMES as ROI_NAMES
-from fullfe.history import History as History
-from fullfe.model import build_model as build_model
-from fullfe.profiles import PROFILE_NAMES as PROFILE_NAMES
-from fullfe.profiles import get_profile as get_profile
-from fullfe.run import run_profile as run_profile
-from rom.errors import TARGETS as TARGETS
-from rom.errors import output_errors as output_errors
-from rom.errors import summary as summary
-from rom.io import load_rom as load_rom
-from rom.settings import RomSettings as RomSettings
-from rom.snapshots import fe_snapshots as fe_snapshots
-
-from .results import load_all as load_all
-from .results import load_result as load_result
+from analysis.findings.results import load_all as load_all
+from analysis.findings.results import load_result as load_result
+from fullfe.base.config import load_config as load_config
+from fullfe.muscle.history import COLUMNS as COLUMNS
+from fullfe.muscle.history import QUANTITIES as QUANTITIES
+from fullfe.muscle.history import ROI_NAMES as ROI_NAMES
+from fullfe.muscle.history import History as History
+from fullfe.muscle.model import build_model as build_model
+from fullfe.muscle.profiles import PROFILE_NAMES as PROFILE_NAMES
+from fullfe.muscle.profiles import get_profile as get_profile
+from fullfe.runs.run import run_profile as run_profile
+from rom.estimate.errors import TARGETS as TARGETS
+from rom.estimate.errors import output_errors as output_errors
+from rom.estimate.errors import summary as summary
+from rom.reduction.io import load_rom as load_rom
+from rom.reduction.settings import RomSettings as RomSettings
+from rom.reduction.snapshots import fe_snapshots as fe_snapshots
 
 __all__ = ["COLUMNS", "PROFILE_NAMES", "QUANTITIES", "ROI_NAMES", "TARGETS", "History",
            "RomSettings", "build_model", "fe_snapshots", "get_profile", "load_all",

@@ -10,6 +10,8 @@ import argparse
 import logging
 import sys
 
+from fullfe.base import layout
+
 
 def _version(args) -> int:
     import jax
@@ -23,18 +25,18 @@ def _version(args) -> int:
 
 def _bench(args) -> int:
     if args.what == "engine":
-        from fullfe.bench import bench_engine
+        from fullfe.bench.kernels import bench_engine
 
         return bench_engine(elements=args.elements, repeats=args.repeats)
     if args.what == "fe":
-        from fullfe.bench_fe import bench_fe
+        from fullfe.bench.sweep import bench_fe
 
         return bench_fe(jobs=args.jobs, profiles=args.profiles, steps=args.steps)
     if args.what == "rom":
         from pathlib import Path
 
-        from fullfe.model import build_model
-        from rom.bench import bench_rom
+        from fullfe.muscle.model import build_model
+        from rom.bench.speed import bench_rom
 
         bench_rom(build_model(_config(args)), Path(args.out), batch=args.batch,
                   validate=args.validate)
@@ -47,8 +49,8 @@ def _fe(args) -> int:
 
     import numpy as np
 
-    from fullfe.profiles import parse_profiles, resolution_warning
-    from fullfe.sweep import run_sweep
+    from fullfe.muscle.profiles import parse_profiles, resolution_warning
+    from fullfe.runs.sweep import run_sweep
 
     cfg = _config(args)
     profiles = parse_profiles(args.profiles, duration=float(cfg["time"]["duration"]))
@@ -73,16 +75,15 @@ def _outputs(text: str | None):
 
 
 def _study(args) -> int:
-    from .report_study import summary_lines
-    from .study import run_study
+    from analysis.report.study import summary_lines
+    from analysis.studies.run import run_study
 
     study = run_study(args.out, _config(args), vary=args.vary, design_spec=args.design,
                       jobs=args.jobs, scheduler=args.scheduler, profiles=args.profiles,
                       outputs=_outputs(args.outputs), seed=args.seed,
                       figure=not args.no_figures)
-    from fullfe.io import read_csv
-
-    from .figures_study import verdict_table
+    from analysis.figures.study import verdict_table
+    from fullfe.base.io import read_csv
 
     table = verdict_table(*read_csv(study.files[0]))
     print(f"study: {len(study.variants)} variant(s) in {study.wall_s:.0f} s; "
@@ -98,13 +99,11 @@ def _study(args) -> int:
 def _study_infer(args) -> int:
     from pathlib import Path
 
-    from fullfe.sweep import default_jobs
-    from rom.train import rom_path
+    from analysis.report.infer import summary_lines
+    from analysis.studies.infer import run_infer_study
+    from fullfe.runs.sweep import default_jobs
 
-    from .infer_study import run_infer_study
-    from .report_infer import summary_lines
-
-    rom_file = Path(args.rom) if args.rom else rom_path(args.out)
+    rom_file = Path(args.rom) if args.rom else layout.rom_file(args.out)
     if not rom_file.is_file():
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate reproduce --out "
                          f"{args.out}` first, or pass --rom FILE")
@@ -116,7 +115,7 @@ def _study_infer(args) -> int:
 
 
 def _config(args):
-    from fullfe.config import load_config
+    from fullfe.base.config import load_config
 
     overrides = {} if getattr(args, "steps", None) is None else {"time": {"steps": args.steps}}
     cfg = load_config(args.config, **overrides)
@@ -126,23 +125,23 @@ def _config(args):
 
 
 def _reproduce(args) -> int:
-    from .reproduce import reproduce
+    from analysis.reproduce import reproduce
 
     return reproduce(args.out, _config(args), profiles=args.profiles, jobs=args.jobs,
                      figures=not args.no_figures, rom=not args.no_rom, cv=not args.no_cv)
 
 
 def _report(args) -> int:
-    from .reproduce import report
+    from analysis.reproduce import report
 
     print(f"report: {report(args.out, _config(args), figures=not args.no_figures)}")
     return 0
 
 
 def _rom_train(args) -> int:
-    from fullfe.model import build_model
-    from rom.settings import RomSettings
-    from rom.train import train
+    from fullfe.muscle.model import build_model
+    from rom.reduction.settings import RomSettings
+    from rom.training.pipeline import train
 
     cfg = _config(args)
     settings = RomSettings.from_config(cfg)
@@ -159,14 +158,13 @@ def _rom_train(args) -> int:
 def _query(args) -> int:
     from pathlib import Path
 
-    from fullfe.model import build_model
+    from fullfe.muscle.model import build_model
     from rom.query import query
-    from rom.train import rom_path
 
     spec = args.csv or args.profile
     if not spec:
         raise ValueError("give --profile SPEC or --csv FILE")
-    rom_file = Path(args.rom) if args.rom else rom_path(args.out)
+    rom_file = Path(args.rom) if args.rom else layout.rom_file(args.out)
     if not rom_file.is_file():
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate rom train --from "
                          f"{args.out}` first, or pass --rom FILE")
@@ -181,7 +179,7 @@ def _query_resident(args) -> int | None:
     its model; ``None`` when none does (or ``--local``). Imports nothing heavy."""
     if args.local:
         return None
-    from .resident import query_via_resident
+    from analysis.serve import query_via_resident
 
     answer = query_via_resident(args)
     if answer is None:
@@ -196,7 +194,7 @@ def _query_resident(args) -> int | None:
 def _serve(args) -> int:
     from pathlib import Path
 
-    from .resident import rom_file_of, serve
+    from analysis.serve import rom_file_of, serve
 
     return serve(rom_file_of(args), None if args.config is None else Path(args.config),
                  idle=args.idle)
@@ -207,13 +205,12 @@ def _infer(args) -> int:
 
     import numpy as np
 
-    from rom.infer import InferSettings
-    from rom.infer_files import run_infer
-    from rom.io import load_rom
-    from rom.measurements import parse_noise
-    from rom.train import rom_path
+    from rom.inference.files import run_infer
+    from rom.inference.force import InferSettings
+    from rom.inference.measurements import parse_noise
+    from rom.reduction.io import load_rom
 
-    rom_file = Path(args.rom) if args.rom else rom_path(args.out)
+    rom_file = Path(args.rom) if args.rom else layout.rom_file(args.out)
     noise = parse_noise(args.noise)  # bad input fails here, before the model loads
     columns = tuple(c.strip() for c in args.columns.split(",")) if args.columns else None
     given = {"coefficients": args.coefficients, "smoothing": args.smoothing}
@@ -247,7 +244,7 @@ def _infer(args) -> int:
 
 def _explore(args) -> int:
     try:
-        from .explore import explore
+        from analysis.explore.app import explore
     except ModuleNotFoundError as err:
         if err.name not in ("dash", "plotly", "flask", "werkzeug"):
             raise

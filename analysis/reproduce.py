@@ -1,8 +1,8 @@
 """``pennate reproduce`` and ``pennate report``: the main job, end to end.
 
 The FE sweep of the profiles (resumable), the reduced model trained, cross-validated and timed
-against it (``rom.evaluate.rom_stage``, resumable), the correlations, the claims, the figures
-and the report, all under one output folder.
+against it (``rom.training.pipeline.rom_stage``, resumable), the correlations, the claims, the
+figures and the report, all under one output folder.
 """
 
 from __future__ import annotations
@@ -16,18 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
-from fullfe.config import config_hash
-from fullfe.io import read_json
-from fullfe.model import build_model
-from fullfe.profiles import parse_profiles
-from fullfe.sweep import run_sweep
-from rom.io import read_meta
-
-from .claims import all_claims, write_claims
-from .correlations import correlation_table, write_correlations
-from .report import build_markdown, write_report
-from .results import Result, load_all, load_folder
-from .rom_compare import RomReport, compare, write_error_table, write_spearman_table
+from analysis.findings.accuracy import RomReport, compare, write_error_table, write_spearman_table
+from analysis.findings.claims import all_claims, write_claims
+from analysis.findings.correlations import correlation_table, write_correlations
+from analysis.findings.results import Result, load_all, load_folder
+from analysis.report.document import build_markdown, write_report
+from fullfe.base.config import config_hash
+from fullfe.base.io import read_json
+from fullfe.base.layout import profile_folder, report_folder, rom_file, rom_folder
+from fullfe.muscle.model import build_model
+from fullfe.muscle.profiles import parse_profiles
+from fullfe.runs.sweep import run_sweep
+from rom.reduction.io import read_meta
 
 log = logging.getLogger(__name__)
 
@@ -51,10 +51,10 @@ def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
     """Compare ``out/rom`` (and ``out/rom/cv``) with the FE results; write
     ``dest/rom_errors.csv``, ``dest/rom_spearman.csv`` and Figs. 17-18. None without
     ``out/rom``."""
-    base = Path(out) / "rom"
+    base = rom_folder(out)
     if not base.is_dir():
         return None
-    meta, n_elements = _rom_meta(base / "rom.npz")
+    meta, n_elements = _rom_meta(rom_file(out))
     rom = load_folder(base, "rom")
     cv = load_folder(base / "cv", "rom")
     rep = compare(fe, rom, cv or None, meta, n_elements, read_json(base / "speed.json"), fe_hash)
@@ -63,11 +63,11 @@ def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
     log.info(f"  reduced model: {len(rom)} profile(s), cross-validation: "
              f"{len(cv) if cv else 'not run'}")
     if figures and rom:
-        from .figures_rom import rom_figures
+        from analysis.figures.reduced import rom_figures
 
         paths = rom_figures(fe, rom, cv or None, rep.errors, dest)
         rep = replace(rep, figures=[p for p in paths if p.suffix == ".png"])
-    from .trust_report import trust_section
+    from analysis.report.trust import trust_section
 
     return replace(rep, trust=trust_section(out, dest, figures))
 
@@ -76,9 +76,9 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
     """Analyse ``out/fe`` (and ``out/rom`` when there is one: :func:`rom_report`) and write
     ``out/report/``; returns the HTML path."""
     out = Path(out)
-    dest = out / "report"
+    dest = report_folder(out)
     results = load_all(out, "fe")
-    metas = [m for m in (read_json(out / "fe" / n / "meta.json") for n in results) if m]
+    metas = [m for m in (read_json(profile_folder(out, n) / "meta.json") for n in results) if m]
     recorded = [m["config"] for m in metas if "config" in m]
     if recorded:  # the configuration the results were computed with, not today's default
         cfg = recorded[0]
@@ -89,13 +89,13 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
     write_claims(claims, dest / "claims.json")
     paths = []
     if figures:
-        from .figures import all_figures
+        from analysis.figures.paper import all_figures
 
         paths = [p for p in all_figures(results, build_model(cfg), dest) if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     rom = rom_report(out, results, fe_hash, dest, figures=figures)
-    from .report_infer import infer_section  # OUT/infer_study/, when that study ran here
-    from .report_study import study_section  # OUT/study/claims.csv, when a study ran here
+    from analysis.report.infer import infer_section  # OUT/infer_study/, when that study ran here
+    from analysis.report.study import study_section  # OUT/study/claims.csv, when a study ran here
 
     inferred = out / "infer_study"
     infer = infer_section(inferred, dest) if (inferred / "summary.csv").is_file() else None
@@ -137,11 +137,13 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
     if rom and failures:
         log.warning(f"skipping the reduced model: {len(failures)} FE profile(s) failed")
     elif rom:
-        from rom.evaluate import rom_stage  # imported only when the reduced model is wanted
+        from rom.training.pipeline import (
+            rom_stage,  # imported only when the reduced model is wanted
+        )
 
         summary = rom_stage(out, cfg, cv=cv, jobs=jobs)
     html = report(out, cfg, figures=figures)
-    claims = json.loads((out / "report" / "claims.json").read_text())
+    claims = json.loads((report_folder(out) / "claims.json").read_text())
     print(f"done in {time.perf_counter() - t0:.0f} s. Report: {html}")
     for c in claims:
         print(f"  claim {c['number']}: {c['verdict']}")

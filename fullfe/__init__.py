@@ -14,10 +14,8 @@ Importing this package is cheap: JAX is imported only by the modules that comput
 The model document is ``fullfe/MODEL.md``.
 """
 
-import importlib
 import os
 import sys
-from importlib.metadata import PackageNotFoundError, version
 
 if "equinox" not in sys.modules:
     os.environ.setdefault("EQX_ON_ERROR", "nan")
@@ -26,10 +24,7 @@ if "jax" in sys.modules:  # imported before us: switch it now
 else:  # read by JAX when it is first imported
     os.environ["JAX_ENABLE_X64"] = "1"
 
-try:
-    __version__ = version("pennate")  # the one place: pyproject.toml
-except PackageNotFoundError:  # a source tree that is not installed
-    __version__ = "0+unknown"
+from fullfe.base.lazy import lazy_exports  # noqa: E402  (after the JAX settings)
 
 
 def enable_compilation_cache(path: str | None = None) -> str | None:
@@ -37,7 +32,7 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
 
     The folder is ``path``, else ``$PENNATE_JAX_CACHE``, else ``~/.cache/pennate/jax``;
     ``PENNATE_JAX_CACHE=off`` disables it. It holds code that this process will run, so it is
-    used only when it is private to this user (:func:`fullfe.private.private_folder`: made
+    used only when it is private to this user (:func:`fullfe.base.private.private_folder`: made
     with mode 0700, owner and mode checked, no symlink); otherwise a warning says why and
     nothing is cached. Returns the folder used (or None).
     """
@@ -47,7 +42,7 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
         return None
     import logging
 
-    from .private import UnsafeFolder, private_folder
+    from fullfe.base.private import UnsafeFolder, private_folder
 
     try:
         private_folder(path)
@@ -62,18 +57,13 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     return path
 
 
-_LAZY = {"NewtonOptions": ".newton", "Problem": ".problem", "Support": ".problem",
-         "Traction": ".problem", "QuasiStatic": ".quasistatic", "Solution": ".quasistatic",
-         "StepFailure": ".quasistatic", "solve_quasistatic": ".quasistatic",
-         "History": ".history"}
-
-
-def __getattr__(name: str):
-    """The engine's names, imported on first use (PEP 562)."""
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module 'fullfe' has no attribute {name!r}")
-
+__getattr__, __dir__ = lazy_exports(globals(), {
+    "NewtonOptions": "fullfe.fem.newton", "Problem": "fullfe.fem.problem",
+    "Support": "fullfe.fem.problem", "Traction": "fullfe.fem.problem",
+    "QuasiStatic": "fullfe.fem.quasistatic", "Solution": "fullfe.fem.quasistatic",
+    "StepFailure": "fullfe.fem.quasistatic", "solve_quasistatic": "fullfe.fem.quasistatic",
+    "History": "fullfe.muscle.history", "__version__": "fullfe.base.version"})
+"""The engine's names, imported on first use."""
 
 __all__ = ["History", "NewtonOptions", "Problem", "QuasiStatic", "Solution", "StepFailure",
            "Support", "Traction", "__version__", "enable_compilation_cache",

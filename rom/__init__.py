@@ -3,7 +3,7 @@ JAX + diffrax).
 
 Typical use::
 
-    from fullfe.model import build_model
+    from fullfe.muscle.model import build_model
     from rom import RomSettings, fe_snapshots, fit
 
     fom = build_model()
@@ -13,26 +13,18 @@ Typical use::
     sol = rom.solve("NL10_A0.3")   # sol.history.force, sol.history["D_p"], ...
 """
 
-from importlib import import_module
+from fullfe.base.lazy import lazy_exports
 
-_WHERE = {"cubature_weights": "cubature", "load_reductor": "io", "load_rom": "io",
-          "save_reductor": "io", "ReducedModel": "model", "ReducedSolution": "model",
-          "pod": "pod", "GalerkinReductor": "reductor", "RomSettings": "settings",
-          "Snapshots": "snapshots", "fe_snapshots": "snapshots", "load_snapshots": "snapshots",
-          "snapshot_matrix": "snapshots", "fit": "train"}
-"""Where each public name lives: imported on first use (PEP 562), so that a query, which
-needs a few of them, does not import the training's (the cubature fit, diffrax)."""
+_WHERE = {"cubature_weights": "rom.reduction.cubature", "load_reductor": "rom.reduction.io",
+          "load_rom": "rom.reduction.io", "save_reductor": "rom.reduction.io",
+          "ReducedModel": "rom.reduced.model", "ReducedSolution": "rom.reduced.model",
+          "pod": "rom.reduction.pod", "GalerkinReductor": "rom.reduction.reductor",
+          "RomSettings": "rom.reduction.settings", "Snapshots": "rom.reduction.snapshots",
+          "fe_snapshots": "rom.reduction.snapshots", "load_snapshots": "rom.reduction.snapshots",
+          "snapshot_matrix": "rom.reduction.snapshots", "fit": "rom.training.fit"}
+"""Where each public name lives: imported on first use, so that a query, which needs a few
+of them, does not import the training's (the cubature fit, diffrax)."""
 
 __all__ = sorted(_WHERE)
 
-
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module 'rom' has no attribute {name!r}")
-    value = getattr(import_module(f".{_WHERE[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = lazy_exports(globals(), _WHERE)

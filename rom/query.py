@@ -13,15 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fullfe.history import ROI_NAMES, History
-from fullfe.io import write_json
-from fullfe.model import MuscleModel
-from fullfe.profiles import Profile, get_profile, resolution_warning
-
-from .envelope import beyond
-from .errors import TARGETS, output_errors, summary
-from .io import load_reductor, read_meta
-from .model import ReducedModel, ReducedSolution
+from fullfe.base.io import write_json
+from fullfe.muscle.history import ROI_NAMES, History
+from fullfe.muscle.model import MuscleModel
+from fullfe.muscle.profiles import Profile, get_profile, resolution_warning
+from rom.estimate.envelope import beyond
+from rom.estimate.errors import TARGETS, output_errors, summary
+from rom.reduced.model import ReducedModel, ReducedSolution
+from rom.reduction.io import load_reductor, read_meta
 
 log = logging.getLogger(__name__)
 
@@ -66,24 +65,15 @@ class QueryResult:
         return out
 
 
-def require_converged(sol: ReducedSolution, name: str) -> ReducedSolution:
-    """``sol`` if every step converged, else a clear error naming the step."""
-    if not sol.all_converged:
-        k = int(np.argmin(sol.converged))
-        raise ValueError(f"the reduced model did not converge at step {k} "
-                         f"(t = {sol.history.times[k]:.3g} s) for {name}")
-    return sol
-
-
 def envelope_warnings(profile: Profile, meta: dict, times: np.ndarray) -> list[str]:
     """The training-envelope bounds that ``profile`` exceeds on the model's grid ``times``
-    (:func:`rom.envelope.beyond`: an answer there is not trusted)."""
+    (:func:`rom.estimate.envelope.beyond`: an answer there is not trusted)."""
     return beyond(profile(times), times, meta.get("envelope", {}))
 
 
 def load_query_model(fom: MuscleModel, rom_file: Path) -> tuple[ReducedModel, dict]:
     """The reduced model saved at ``rom_file`` (for ``fom``) and its metadata: what
-    :func:`query` answers with (a resident process loads it once: ``analysis.resident``)."""
+    :func:`query` answers with (a resident process loads it once: ``analysis.serve``)."""
     return load_reductor(rom_file, fom).reduce(), read_meta(rom_file)
 
 
@@ -112,7 +102,7 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
         why = "; ".join(est.reasons) if est is not None and est.reasons else (
             "it did not converge" if not sol.all_converged else "it has no error estimate")
         log.warning(f"the reduced answer is not trusted ({why}): running the FE instead")
-        from .snapshots import fe_snapshots
+        from rom.reduction.snapshots import fe_snapshots
 
         fe = fe_snapshots(fom, profile)
         history, source = fe.history, "fe"
@@ -164,7 +154,7 @@ def verify_against_fe(fom: MuscleModel, profile: Profile, sol: ReducedSolution,
                       fe=None) -> dict:
     """The FE on the same profile (``fe``: already run), and the worst error of each target
     quantity of the reduced answer."""
-    from .snapshots import fe_snapshots
+    from rom.reduction.snapshots import fe_snapshots
 
     fe = fe_snapshots(fom, profile) if fe is None else fe
     worst = summary(output_errors(sol.history, fe.history))

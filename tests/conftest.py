@@ -4,14 +4,13 @@ import io
 import pytest
 
 from fullfe import enable_compilation_cache
-
-from .helpers import TRAINED_CALIBRATION, TRAINED_PROFILES, TRAINED_ROM, coarse_config
+from tests.helpers import TRAINED_CALIBRATION, TRAINED_PROFILES, TRAINED_ROM, coarse_config
 
 enable_compilation_cache()
 
 
-HEAVY = ("e2e", "tests.test_rom_cli", "tests.test_rom_dynamics", "tests.test_rom_accuracy",
-         "tests.test_rom_galerkin", "tests.test_dask", "tests.test_rom_cubature")
+HEAVY = ("e2e", "tests.rom.test_cli", "tests.rom.test_dynamics", "tests.rom.test_accuracy",
+         "tests.rom.test_galerkin", "tests.fullfe.test_dask", "tests.rom.test_cubature")
 """The groups that take longest (measured from a cold compilation cache), longest first."""
 
 
@@ -24,7 +23,7 @@ def pytest_collection_modifyitems(config, items):
     groups = {}
     for item in items:
         groups[item] = ("e2e" if "e2e" in item.fixturenames else
-                        "tests.test_rom_cli" if "trained" in item.fixturenames else
+                        "tests.rom.test_cli" if "trained" in item.fixturenames else
                         item.module.__name__)
         item.add_marker(pytest.mark.xdist_group(groups[item]))
     rank = {g: i for i, g in enumerate(HEAVY)}
@@ -64,10 +63,10 @@ def trained(tmp_path_factory):
     """A reduced model trained by `pennate rom train` (greedy, calibrated error model) on the
     coarse model, and the FE of its held-out calibration profiles: ``(fom, out folder)``
     (helpers.TRAINED_*)."""
-    from fullfe.model import build_model
-    from fullfe.profiles import get_profile
-    from fullfe.sweep import run_sweep
-    from rom.train import train
+    from fullfe.muscle.model import build_model
+    from fullfe.muscle.profiles import get_profile
+    from fullfe.runs.sweep import run_sweep
+    from rom.training.pipeline import train
 
     out = tmp_path_factory.mktemp("romcli")
     cfg = coarse_config(steps=10, rom=TRAINED_ROM)

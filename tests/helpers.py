@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fullfe.history import ROI_COLUMNS, History
+from fullfe.muscle.history import ROI_COLUMNS, History
 
 COARSE_MESH = {"n_fibre": 4, "n_along": 8, "n_strip": 1}
 """A coarse muscle model: 32 belly elements (fast); steps are chosen per test."""
@@ -12,7 +12,7 @@ COARSE_MESH = {"n_fibre": 4, "n_along": 8, "n_strip": 1}
 
 def coarse_config(steps: int = 10, **overrides):
     """The default configuration on the coarse mesh with ``steps`` time steps."""
-    from fullfe.config import load_config
+    from fullfe.base.config import load_config
 
     return load_config(mesh=COARSE_MESH, time={"steps": steps}, **overrides)
 

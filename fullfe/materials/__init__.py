@@ -1,9 +1,15 @@
 """Constitutive laws of the muscle-tendon complex: one source of truth for FE and ROM."""
 
-from ..config import load_config
-from .build import MATERIALS, fibre_direction, material, muscle_from_config, tendon_from_config
-from .laws import FibreParams, Muscle, MuscleState, Tendon
-from .point import (
+from fullfe.base.config import load_config
+from fullfe.materials.build import (
+    MATERIALS,
+    fibre_direction,
+    material,
+    muscle_from_config,
+    tendon_from_config,
+)
+from fullfe.materials.laws import FibreParams, Muscle, MuscleState, Tendon
+from fullfe.materials.point import (
     PointHistory,
     drive,
     plane_strain_stretch,

@@ -8,8 +8,8 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from ..config import require
-from .laws import FibreParams, Muscle, Tendon
+from fullfe.base.config import require
+from fullfe.materials.laws import FibreParams, Muscle, Tendon
 
 MATERIALS = ("muscle", "tendon")
 

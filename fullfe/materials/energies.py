@@ -9,7 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .kinematics import VOIGT_SCALE, invariants
+from fullfe.materials.kinematics import VOIGT_SCALE, invariants
 
 # exponents (i, j) of the generalized Rivlin matrix law, in the order of Muscle.c
 RIVLIN_EXPONENTS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))

@@ -23,10 +23,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .energies import matrix_dev, matrix_vol, pk2, tendon_dev, tendon_vol
-from .fibre import fibre_pk2
-from .kinematics import fibre_invariant
-from .prony import prony_factors, prony_update
+from fullfe.materials.energies import matrix_dev, matrix_vol, pk2, tendon_dev, tendon_vol
+from fullfe.materials.fibre import fibre_pk2
+from fullfe.materials.kinematics import fibre_invariant
+from fullfe.materials.prony import prony_factors, prony_update
 
 _NONE = jnp.array([1.0, 0.0, 0.0])  # a placeholder fibre direction for laws without I4
 
@@ -120,7 +120,7 @@ class Muscle(eqx.Module):
     # Lag eps (s) of the fibre stretch rate: the state's ``lam`` is a lagged stretch l with
     # dl/dt = (lambda - l)/eps, advanced by implicit Euler, and f_V sees v = (lambda - l)/eps
     # = (lambda_{n+1} - l_n)/(eps + dt). eps = 0 (the full model) is the backward difference
-    # of fullfe/MODEL.md; the reduced model's ODE form uses eps > 0 (rom/dynamics.py).
+    # of fullfe/MODEL.md; the reduced model's ODE form uses eps > 0 (rom/reduced/dynamics.py).
     rate_lag: float = 0.0
 
     def split(self, c):

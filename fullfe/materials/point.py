@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .kinematics import cauchy, from_voigt, right_cauchy_green
+from fullfe.materials.kinematics import cauchy, from_voigt, right_cauchy_green
 
 
 class PointHistory(NamedTuple):

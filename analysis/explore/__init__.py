@@ -1,0 +1,1 @@
+"""The browser explorer (``pennate explore``, Dash): controls, views, the belly map, sessions."""

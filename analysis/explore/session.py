@@ -1,0 +1,113 @@
+"""The explorer's server-side state: the reduced model, kept warm, and its answers.
+
+One :class:`Session` per app. It loads the reduced model once, solves under a lock (the
+model's compiled solve is shared by the server's threads), keeps the last solutions by the
+hash of their profile, and computes a solution's element fields (for the belly map) only
+when they are first asked for.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from analysis.explore.verify import VerifyJob
+from fullfe.base.layout import rom_file
+from fullfe.muscle.profiles import Profile
+from fullfe.runs.run import profile_hash
+from rom.query import envelope_warnings
+from rom.reduced.fields import element_fields
+from rom.reduced.model import ReducedModel, ReducedSolution
+from rom.reduction.io import load_rom, read_meta
+
+log = logging.getLogger(__name__)
+MAP_QUANTITIES = ("p", "e1")
+
+
+@dataclass(eq=False)
+class Entry:
+    """One profile's reduced solution, its envelope warnings and (once asked) its fields."""
+
+    key: str
+    profile: Profile
+    solution: ReducedSolution
+    warnings: list[str]
+    solve_s: float  # the session's solve, activation sampling and checks included
+    fields: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    u: np.ndarray | None = field(default=None, repr=False)
+
+
+class Session:
+    """The reduced model of an app, its cache of solutions and the FE verification job."""
+
+    def __init__(self, rom: ReducedModel, meta: dict | None = None, cache_size: int = 64):
+        self.rom, self.meta = rom, dict(meta or {})
+        self.fom = rom.reductor.fom
+        self.duration = float(rom.times[-1] - rom.times[0])
+        self.lock = threading.Lock()  # around solves: one compiled solve, many threads
+        self.fields_lock = threading.Lock()  # a map does not hold up the next solve
+        self.verify_lock = threading.Lock()  # one FE verification at a time
+        self.cache: OrderedDict[str, Entry] = OrderedDict()
+        self.cache_size = cache_size
+        self.job: VerifyJob | None = None
+        self.field_solves = 0  # how many times fields were computed (the cache's check)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Session:
+        """The session of a ROM file (or an output folder with ``rom/rom.npz``)."""
+        path = Path(path)
+        rom = load_rom(path)
+        return cls(rom, read_meta(rom_file(path) if path.is_dir() else path))
+
+    @staticmethod
+    def key(profile: Profile) -> str:
+        """The cache key of a profile (a hash of everything that defines it)."""
+        return profile_hash(profile)
+
+    def solve(self, profile: Profile) -> Entry:
+        """The (cached) reduced solution of ``profile``."""
+        key = self.key(profile)
+        with self.lock:
+            if key in self.cache:
+                self.cache.move_to_end(key)
+                return self.cache[key]
+            t0 = time.perf_counter()
+            sol = self.rom.solve(profile)
+            entry = Entry(key, profile, sol, envelope_warnings(profile, self.meta, self.rom.times),
+                          time.perf_counter() - t0)
+            self.cache[key] = entry
+            while len(self.cache) > self.cache_size:
+                self.cache.popitem(last=False)
+        return entry
+
+    def entry(self, key: str | None) -> Entry | None:
+        """The cached entry of ``key``, if it is still cached."""
+        return self.cache.get(key) if key else None
+
+    def fields(self, entry: Entry) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Nodal displacements (nt, n_nodes, 2) and belly element fields ``p``, ``e1``
+        (nt, n_elements) of ``entry``, computed on first use."""
+        with self.fields_lock:
+            if entry.fields is None:
+                t0 = time.perf_counter()
+                sol = entry.solution
+                u = self.rom.reductor.reconstruct(sol.q)
+                entry.fields = element_fields(self.fom, u, sol.history.activation,
+                                              sol.history.times, MAP_QUANTITIES, "belly")
+                entry.u = u
+                self.field_solves += 1
+                log.info(f"explore: belly fields of {entry.profile.name} in "
+                         f"{1e3 * (time.perf_counter() - t0):.0f} ms")
+        return entry.u, entry.fields
+
+    def close(self) -> None:
+        """Stop a running FE verification."""
+        if self.job is not None:
+            self.job.stop()
+            self.job = None

@@ -1,0 +1,1 @@
+"""The readable report (Markdown and HTML) and its sections."""

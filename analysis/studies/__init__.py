@@ -1,0 +1,1 @@
+"""Studies beyond the main job (``pennate study``): parameter sweeps and force inference."""

@@ -1,0 +1,78 @@
+r"""The training envelope: the activation histories a reduced model has seen, measured.
+
+Three measures of an activation history on its time grid (:math:`\bar t = t/T`):
+
+- ``A0``: its largest level;
+- ``rate``: its largest :math:`|da/d\bar t|`;
+- ``turns``: its frequency content, the number of reversals of its direction (a rise
+  followed by a fall or the reverse), counted with a hysteresis of :data:`TURN` so that
+  round-off and plateaus do not count. A history of ``n`` pulses turns ``2n - 1`` times; a
+  sinusoid of ``f`` cycles over T about ``2f`` times.
+
+The envelope of a trained model is the largest of each over its training histories. An
+answer to a history beyond any of them is extrapolation, which no calibration covers: it
+is never trusted (:meth:`beyond` gives the reasons, :class:`rom.estimate.trust.ErrorEstimate`
+records them), and goes to the FE, or is marked untrusted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TURN = 0.01
+"""The hysteresis of a reversal: the activation must move back by this much (of its full
+range [0, 1]) from its last extreme for the reversal to count."""
+SLACK = 1e-9
+"""Relative slack of the comparisons (a training history itself is inside)."""
+MEASURES = ("A0", "rate", "turns")
+
+
+def grid_rate(activation: np.ndarray, times: np.ndarray) -> float:
+    """The largest |da/dt̄| of activation samples on a time grid (t̄ = t/T)."""
+    s = (times - times[0]) / (times[-1] - times[0])
+    return float(np.max(np.abs(np.diff(activation) / np.diff(s)), initial=0.0))
+
+
+def turns(activation: np.ndarray, hysteresis: float = TURN) -> int:
+    """The reversals of direction of ``activation`` (samples), each counted once the history
+    has moved back by ``hysteresis`` from its last extreme."""
+    a = np.asarray(activation, dtype=float)
+    if a.size < 2:
+        return 0
+    n, d, ext = 0, 0, a[0]  # d: the direction since the last extreme ext (0: none yet)
+    for x in a[1:]:
+        if d == 0 and abs(x - ext) > hysteresis:
+            d, ext = (1 if x > ext else -1), x
+        elif d != 0 and d * (x - ext) > 0:
+            ext = x
+        elif d != 0 and d * (ext - x) > hysteresis:
+            n, d, ext = n + 1, -d, x
+    return n
+
+
+def measure(activation: np.ndarray, times: np.ndarray) -> dict[str, float]:
+    """``{"A0", "rate", "turns"}`` of one history on its grid."""
+    a = np.asarray(activation, dtype=float)
+    return {"A0": float(np.max(a)), "rate": grid_rate(a, times), "turns": float(turns(a))}
+
+
+def envelope(histories) -> dict[str, float]:
+    """The envelope of ``histories``, pairs ``(activation, times)``: the largest of each
+    measure."""
+    ms = [measure(a, t) for a, t in histories]
+    return {k: max(m[k] for m in ms) for k in MEASURES}
+
+
+def beyond(activation: np.ndarray, times: np.ndarray, env: dict) -> list[str]:
+    """Why the history lies outside the envelope ``env``, one line per measure it exceeds;
+    a measure ``env`` does not record (a model trained before it was measured) is a reason
+    too, since nothing then bounds it."""
+    m = measure(activation, times)
+    out = []
+    for k, what in (("A0", "peak activation"), ("rate", "activation rate (per unit t/T)"),
+                    ("turns", "reversals of the activation")):
+        if k not in env:
+            out.append(f"the model records no training maximum of the {what}: retrain it")
+        elif m[k] > env[k] * (1 + SLACK) + SLACK:
+            out.append(f"{what} {m[k]:.3g} exceeds the training maximum {env[k]:.3g}")
+    return out

@@ -1,0 +1,1 @@
+"""Backwards: from measured strains or pressure to the force (``pennate infer``)."""

@@ -1,0 +1,348 @@
+r"""The reduced model in time: the internal variables as ODE states, integrated by diffrax.
+
+The reduced problem is a semi-explicit index-1 DAE. Its differential states live at the
+evaluated Gauss points (``fullfe/MODEL.md``'s continuous form, and the lag of the fibre
+stretch rate):
+
+.. math::
+    \dot z_p = -(z_p + \tilde S(q))/\tau_p \quad (z_p = H_p - \tilde S,\ \text{deviatoric and
+    volumetric}), \qquad \dot\ell = (\lambda(q) - \ell)/\varepsilon,
+
+and the reduced coordinates :math:`q` are algebraic: :math:`R(q; z, v, a(t)) = 0` with
+:math:`v = (\lambda - \ell)/\varepsilon` in :math:`f_V` (``[rom] rate_lag``).
+
+:class:`QuasiStaticSolver` is a diffrax solver for this DAE, one step :math:`t_0 \to t_1`:
+the equilibrium is solved at :math:`t_1` by Newton (:mod:`rom.reduced.newton`) with :math:`z`
+advanced by the exponential integrator of its linear ODE, :math:`\tilde S` interpolated
+linearly over the step (exactly the full model's Eq. 13), and :math:`\ell` by implicit Euler
+(L-stable: :math:`v_1 = (\lambda_1 - \ell_0)/(\varepsilon + h)`, the full model's backward
+difference as :math:`\varepsilon \to 0`). Its ``robust`` form cuts a step it cannot solve
+back into halves (as the full model does, the sub-steps being real shorter steps) before it
+gives up; its ``fixed`` form makes a fixed number of Newton evaluations per step, for
+batches under ``vmap``. diffrax drives the steps (``StepTo`` on the full model's time grid,
+``SaveAt`` there); the activation is a ``LinearInterpolation`` of its samples; a failed step
+ends the solve with diffrax's ``nonlinear_divergence`` instead of raising.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar, NamedTuple
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from fullfe.fem.quasistatic import SLOW
+from fullfe.materials.laws import MuscleState
+from rom.reduced import newton
+from rom.reduced import operator as opr
+from rom.reduced.newton import Factors, NewtonControl
+
+
+class States(NamedTuple):
+    """Internal states at the evaluated points: Newton's per group, the force points' per
+    group, the RoI points', the indicator points' per group."""
+
+    newton: tuple
+    force: tuple
+    roi: object
+    indicator: tuple = ()
+
+
+class Y(NamedTuple):
+    """The solver's state at one instant (all floating point, so it interpolates)."""
+
+    states: States
+    q: jax.Array  # (r,) reduced coordinates (the algebraic unknowns)
+    force: jax.Array  # () N
+    fields: tuple  # (F-bar, S, S_vol) at the RoI points
+    indicator: jax.Array  # (r + m,) the second cubature's residual (rom.estimate.indicator)
+    iterations: jax.Array  # () Newton evaluations of the step
+    tangents: jax.Array  # () of which with a tangent
+    cutbacks: jax.Array  # () step halvings the step needed
+    converged: jax.Array  # () 1.0 when the step converged
+
+
+class Carry(NamedTuple):
+    """What a step carries to the next: the reduced coordinates now, the last two increments
+    of the reduced coordinates, of the activation and of time (the predictor's data), the
+    activation now, the last tangent's LU factors (Newton's chord keeps them), and whether
+    the next step is the start."""
+
+    q: jax.Array
+    dq: jax.Array  # q_n - q_{n-1}
+    dq2: jax.Array  # q_{n-1} - q_{n-2}
+    a: jax.Array
+    da: jax.Array
+    da2: jax.Array
+    dt: jax.Array
+    dt2: jax.Array
+    factors: Factors
+    first: jax.Array  # () True before the start (:func:`rest`): the next step is the start
+
+    def advanced(self, q, a, h, factors: Factors) -> Carry:
+        return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, factors,
+                     jnp.zeros((), bool))
+
+
+def predict(c: Carry, h, a, ctl: NewtonControl):
+    r"""The initial guess of a step of length ``h`` to activation ``a``, of second order.
+
+    ``'activation'``: the last two increments fitted as :math:`\Delta q = A\,\Delta a +
+    B\,\Delta t` (two equations for the vectors A, B), which follows the activation when it
+    turns or holds, then :math:`q + A\,(a - a_n) + B\,h`; where that fit is ill-conditioned
+    (the activation's increments proportional to the steps', e.g. a linear ramp) the
+    ``'time'`` predictor: the second-order extrapolation in time (the full model's)."""
+    v1, v0 = c.dq / c.dt, c.dq2 / c.dt2
+    acc = (v1 - v0) / (0.5 * (c.dt + c.dt2))
+    by_time = c.q + h * v1 + 0.5 * h * (c.dt + h) * acc  # v1 is the rate half a step back
+    if ctl.predictor != "activation":
+        return by_time
+    det = c.da * c.dt2 - c.da2 * c.dt
+    scale = jnp.maximum(jnp.abs(c.da), jnp.abs(c.da2)) * jnp.maximum(c.dt, c.dt2)
+    good = jnp.abs(det) > 0.05 * scale
+    safe = jnp.where(good, det, 1.0)
+    A = (c.dq * c.dt2 - c.dq2 * c.dt) / safe
+    B = (c.da * c.dq2 - c.da2 * c.dq) / safe
+    by_activation = c.q + A * (a - c.a) + B * h
+    return jnp.where(good, by_activation, by_time)
+
+
+def accept(op, st: States, q, parts, h, a):
+    """States after an accepted (sub)step, and its outputs: ``(States, force, (fields,
+    indicator residual))``."""
+    new = tuple(opr.advance(m, s, p, h) for m, s, p in
+                zip(op.materials, st.newton, parts, strict=True))
+    force, fstates, rstates, fields = opr.outputs(op, q, st.force, st.roi, h, a)
+    ind, istates = opr.indicator_residual(op, q, st.indicator, h, a)
+    return States(new, fstates, rstates, istates), force, (fields, ind)
+
+
+def _frozen(op, st: States, h):
+    return tuple(opr.freeze(m, s, h) for m, s in zip(op.materials, st.newton, strict=True))
+
+
+class _Sub(NamedTuple):
+    t: jax.Array
+    h: jax.Array
+    carry: Carry
+    states: States
+    force: jax.Array
+    fields: tuple
+    evaluations: jax.Array
+    tangents: jax.Array
+    cuts: jax.Array
+    retry: jax.Array  # the next attempt starts from the last state, not the predictor
+    failed: jax.Array
+
+
+def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
+    """From ``t0`` to ``t1`` with cut-back: on a failed Newton solve the (sub)step is halved,
+    up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, force, fields,
+    (evaluations, tangents), cutbacks, converged)``. Newton starts from the carried tangent
+    factors, except at the start and at a retry (a fresh tangent there).
+
+    From :func:`rest` (``c.first``) the step is the start, to the activation at ``t1``: its
+    physical length is :data:`~fullfe.fem.quasistatic.SLOW` whatever ``t1 - t0``, and it is not
+    cut back (a shorter start has no meaning)."""
+    zeros = opr.outputs_like(op, st.roi, c.q)
+    init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(0),
+                jnp.array(False), jnp.array(False))
+
+    def cond(s: _Sub):
+        return (s.t < t1 - 1e-12 * (t1 - t0)) & ~s.failed
+
+    def body(s: _Sub):
+        h = jnp.minimum(s.h, t1 - s.t)
+        a = activation(s.t + h)
+        first = s.carry.first
+        hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
+        guess = jnp.where(s.retry, s.carry.q, predict(s.carry, hp, a, ctl))
+        q, fac, parts, n, nt, ok = newton.robust(op, guess, _frozen(op, s.states, hp), a, ctl,
+                                                 s.carry.factors, s.retry | first)
+        new_st, force, fields = accept(op, s.states, q, parts, hp, a)
+        nc = s.carry.advanced(q, a, hp, fac)
+        pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
+        # as the full model: a failure from the extrapolated guess is retried once from the
+        # last state, then the step is halved (the start, from rest, is neither)
+        halve = ~ok & (s.retry | first)
+        cuts = jnp.where(halve, s.cuts + 1, s.cuts)
+        return _Sub(jnp.where(ok, s.t + h, s.t), jnp.where(halve, 0.5 * h, s.h),
+                    pick(nc, s.carry), pick(new_st, s.states),
+                    jnp.where(ok, force, s.force), pick(fields, s.fields),
+                    s.evaluations + n, s.tangents + nt, cuts, ~ok & ~s.retry & ~first,
+                    halve & ((cuts > ctl.max_cutbacks) | first))
+
+    out = jax.lax.while_loop(cond, newton.guarded(cond, body), init)
+    return (out.carry, out.states, out.force, out.fields, (out.evaluations, out.tangents),
+            out.cuts, ~out.failed)
+
+
+def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
+    """From ``t0`` to ``t1`` in one step of :func:`rom.reduced.newton.fixed` (no cut-back)."""
+    h = t1 - t0
+    a = activation(t1)
+    q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h), a,
+                                            ctl)
+    new_st, force, fields = accept(op, st, q, parts, h, a)
+    return (c.advanced(q, a, h, fac), new_st, force, fields, (n, nt), jnp.array(0), ok)
+
+
+def rest(op, a0) -> tuple[Carry, States]:
+    """Before the first instant: ``q = 0``, the states history-free there, and the carry of
+    a step that is the start (``first``), at the activation ``a0``."""
+    q0 = jnp.zeros(op.n_modes)
+    zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
+    carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
+                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool))
+    return carry, States(*opr.all_init_states(op, q0))
+
+
+def start(op, a0, ctl: NewtonControl):
+    r"""The first instant: from :func:`rest`, an infinitely slow step
+    (:data:`~fullfe.fem.quasistatic.SLOW`: the Prony gains and the fibre rate vanish), as the
+    full model starts; :func:`robust_step` from rest, returning what it returns.
+
+    The full model then re-initialises the states history-free at the solution; the states
+    that the slow step leaves are those (the Prony terms :math:`\tau/\text{SLOW}` of the
+    stress change, about 1e-30 of it, the lagged stretch its stretch to round-off), so the
+    start is one more step of the same loop: :func:`solve_history` makes it the first step of
+    its diffrax loop, which compiles one Newton instead of two."""
+    carry, st = rest(op, a0)
+    t0, t1 = jnp.asarray(-1.0, carry.q.dtype), jnp.asarray(0.0, carry.q.dtype)
+    return robust_step(op, carry, st, t0, t1, lambda t: a0, ctl)
+
+
+def _y(st: States, c: Carry, force, out, n, cuts, ok) -> Y:
+    """``n``: the step's (evaluations, tangents)."""
+    f = lambda x: jnp.asarray(x, c.q.dtype)  # noqa: E731
+    fields, ind = out
+    return Y(st, c.q, force, fields, ind, f(n[0]), f(n[1]), f(cuts), f(ok))
+
+
+def rates(op, y: Y) -> Y:
+    r"""The continuous form at ``y``, in the structure of ``y``: in each muscle state's ``H``,
+    ``L`` and ``lam`` slots :math:`\dot z_H`, :math:`\dot z_L` (with :math:`z = H - \tilde
+    S`) and :math:`\dot\ell` at the evaluated points; zero for the algebraic parts.
+
+    With :math:`\tilde S` the hyperelastic stress stored at the same instant,
+    :math:`\dot z_p = -(z_p + \tilde S)/\tau_p = -H_p/\tau_p`; :math:`\dot\ell` needs
+    :math:`\lambda(q)`. (The solver does not call this: it is the ODE the step integrates,
+    and a test checks the step against it.)
+    """
+    def one(mat, pts, st):
+        zero = jax.tree.map(jnp.zeros_like, st)
+        if not isinstance(st, MuscleState):
+            return zero
+        lam = jax.vmap(mat.fibre_stretch)(opr.point_c(pts, y.q))
+        tau = mat.tau[None, :, None]
+        lag = jnp.where(mat.rate_lag > 0, mat.rate_lag, jnp.inf)  # eps = 0: no ODE for l
+        return zero._replace(H=-st.H / tau, L=-st.L / tau, lam=(lam - st.lam) / lag)
+
+    s = y.states
+    out = States(tuple(one(m, p, x) for m, p, x in zip(op.materials, op.newton, s.newton,
+                                                       strict=True)),
+                 tuple(one(m, p, x) for m, p, x in zip(op.materials, op.force, s.force,
+                                                       strict=True)),
+                 one(op.materials[op.roi_group], op.roi, s.roi),
+                 tuple(one(m, p, x) for m, p, x in zip(op.materials, op.indicator,
+                                                       s.indicator, strict=True))
+                 if op.indicator else ())
+    return jax.tree.map(jnp.zeros_like, y)._replace(states=out)
+
+
+class QuasiStaticSolver(diffrax.AbstractSolver):
+    """One step of the reduced DAE: equilibrium at the step's end, internal variables by the
+    exponential integrator (Prony) and implicit Euler (the rate lag). Order 1 (the lag).
+    ``fixed``: the batched form (:func:`fixed_step`), else :func:`robust_step`."""
+
+    op: opr.CubatureOperator
+    carry: Carry  # the first step's (from :func:`rest`)
+    ctl: NewtonControl = eqx.field(static=True)
+    fixed: bool = eqx.field(static=True, default=False)
+
+    term_structure: ClassVar = diffrax.AbstractTerm
+    interpolation_cls: ClassVar = diffrax.LocalLinearInterpolation
+
+    def order(self, terms):
+        return 1
+
+    def init(self, terms, t0, t1, y0, args):
+        return self.carry
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        del terms, made_jump
+        step = fixed_step if self.fixed else robust_step
+        c, st, force, fields, n, cuts, ok = step(self.op, solver_state, y0.states, t0, t1,
+                                                 args.evaluate, self.ctl)
+        y1 = _y(st, c, force, fields, n, cuts, ok)
+        result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful,
+                                       diffrax.RESULTS.nonlinear_divergence)
+        return y1, None, dict(y0=y0, y1=y1), c, result
+
+    def func(self, terms, t0, y0, args):
+        return terms.vf(t0, y0, args)
+
+
+FIXED_AFTER = 2
+"""The batched (fixed) path solves the first steps robustly: measured, the fixed path's
+Newton failed at step 2 of NL10_A1.0 and NL5_A0.7 with 4 evaluations, at no later step."""
+
+
+def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False):
+    """Reduced solution through ``times`` (nt,) under ``activation`` (nt,) values, by
+    :func:`diffrax.diffeqsolve`. Returns a dict of per-time arrays: ``q`` (nt, r), ``force``,
+    ``fields`` (the RoI points' (F-bar, S, S_vol)), ``iterations`` (Newton evaluations),
+    ``tangents`` (of them with a tangent), ``cutbacks`` and
+    ``converged`` (False from a failed step on).
+
+    The loop starts at :func:`rest`, one step before ``times[0]`` (not saved): its first step
+    is the start (:func:`start`). ``fixed``: every step with a fixed number of Newton
+    evaluations, except the start and the first :data:`FIXED_AFTER`, whose predictor has too
+    little history (the first leaves the rest state), which take the robust form."""
+    interp = diffrax.LinearInterpolation(times, activation)
+    carry, st = rest(op, activation[0])
+    grid = jnp.concatenate([(2 * times[0] - times[1])[None], times])  # rest, then times
+    k0 = FIXED_AFTER + 1 if fixed else 0  # robust steps before the loop (grid[k0] its start)
+    ok, first = jnp.array(True), []
+    for k in range(k0):
+        carry, st, force, out, n, cuts, ok_k = robust_step(op, carry, st, grid[k], grid[k + 1],
+                                                           interp.evaluate, ctl)
+        ok = ok & ok_k
+        first.append(_saved(0, _y(st, carry, force, out, n, cuts, ok), None))
+    force, out = opr.outputs_like(op, st.roi, carry.q)
+    y0 = _y(st, carry, force, out, (0, 0), 0, ok)  # not saved: at rest, or first[-1] saved instead
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(lambda t, y, args: rates(op, y)), QuasiStaticSolver(op, carry, ctl, fixed),
+        t0=grid[k0], t1=times[-1], dt0=None, y0=y0, args=interp,
+        saveat=diffrax.SaveAt(ts=grid[max(k0, 1):], fn=_saved),
+        stepsize_controller=diffrax.StepTo(ts=grid[k0:]),
+        max_steps=grid.shape[0] - 1 - k0, adjoint=diffrax.ForwardMode(), throw=False)
+    ys = sol.ys  # after a failed step diffrax stops: the rest is inf, so not converged
+    if fixed:
+        ys = jax.tree.map(lambda *a: jnp.concatenate([jnp.stack(a[:-1]), a[-1][1:]]),
+                          *first, ys)
+    ys["converged"] = jnp.cumprod(ys["converged"] == 1.0).astype(bool)
+    return ys
+
+
+def _saved(t, y: Y, args) -> dict:
+    """What is saved at each output time: everything but the internal states."""
+    return {"q": y.q, "force": y.force, "fields": y.fields, "indicator": y.indicator,
+            "iterations": y.iterations, "tangents": y.tangents, "cutbacks": y.cutbacks,
+            "converged": y.converged}
+
+
+solve = jax.jit(solve_history, static_argnames=("ctl", "fixed"))
+"""Jitted :func:`solve_history` (one history)."""
+
+
+def _solve_vmap(op, times, activations, ctl: NewtonControl):
+    return jax.vmap(lambda a: solve_history(op, times, a, ctl, True))(activations)
+
+
+solve_vmap = jax.jit(_solve_vmap, static_argnames="ctl")
+"""Jitted :func:`solve_history` of the fixed path, vmapped over activation histories
+(n_profiles, nt): the batched path (for an accelerator)."""
+

@@ -1,0 +1,209 @@
+"""The reduced model: ``solve(mu)`` gives the full model's outputs from the reduced solution."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fullfe.muscle.history import QUANTITIES, History, roi_column
+from fullfe.muscle.outputs import point_quantities
+from fullfe.muscle.profiles import get_profile
+from rom.estimate.envelope import beyond
+from rom.estimate.indicator import features, vector
+from rom.estimate.trust import ErrorEstimate
+from rom.reduced.newton import NewtonControl
+from rom.reduced.operator import CubatureOperator
+
+
+def activation_history(mu, times: np.ndarray) -> np.ndarray:
+    """Activation values at ``times`` of a profile name, spec, callable or array."""
+    if isinstance(mu, str):
+        mu = get_profile(mu, duration=float(times[-1] - times[0]))
+    elif getattr(mu, "duration", None) is not None and not np.isclose(
+            mu.duration, times[-1] - times[0]):
+        raise ValueError(f"profile '{mu.name}' is defined over {mu.duration} s but the model "
+                         f"runs over {times[-1] - times[0]} s")
+    if callable(mu):
+        a = np.array([float(mu(t)) for t in times])
+    else:
+        a = np.asarray(mu, dtype=float)
+    if a.shape != times.shape or not np.all((a >= 0) & (a <= 1)):
+        raise ValueError(f"activation must be {times.shape} values in [0, 1], got {a.shape}")
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class ReducedSolution:
+    """One reduced solve: the outputs as a :class:`~fullfe.muscle.history.History`, and beside them
+    the reduced coordinates ``q`` (nt, r), the Newton evaluations (and of them the tangents)
+    and the step halvings per step, whether each step converged (False from a failed step
+    on) and the wall time (after compilation)."""
+
+    history: History
+    q: np.ndarray
+    iterations: np.ndarray
+    cutbacks: np.ndarray
+    converged: np.ndarray
+    wall_s: float
+    estimate: ErrorEstimate | None = None  # the trust estimate (rom.estimate.trust), when computed
+    tangents: np.ndarray | None = None  # of the evaluations, those with a tangent, per step
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(self.converged))
+
+
+class ReducedModel:
+    """A reduced operator with its time grid and the RoI sampling of the full model."""
+
+    def __init__(self, op: CubatureOperator, times, sampler, roi_points, N,
+                 control: NewtonControl, reductor=None):
+        self.op, self.times, self.sampler = op, np.asarray(times, dtype=float), sampler
+        self.roi_points = tuple(np.asarray(x) for x in roi_points)  # (belly element, point)
+        self.N, self.control, self.reductor = np.asarray(N), control, reductor
+        self._exported = False  # the exported solve, loaded on first use (solve_exported)
+
+    @property
+    def n_modes(self) -> int:
+        return self.op.n_modes
+
+    def solve(self, mu) -> ReducedSolution:
+        """The outputs of one profile ``mu`` (a name, spec, :class:`Profile`, callable or
+        activation values on the model's time grid)."""
+        from rom.reduced.dynamics import (
+            solve,  # diffrax: imported by a solve, not by a query's load
+        )
+
+        a = activation_history(mu, self.times)
+        t0 = time.perf_counter()
+        out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control)
+        out = jax.tree.map(np.asarray, out)
+        return self._finish(out, a, time.perf_counter() - t0)
+
+    def solve_exported(self, mu) -> ReducedSolution:
+        """As :meth:`solve`, through the solve exported to the compilation cache folder
+        (:mod:`rom.reduced.export`): a new process skips tracing it (what a CLI query wants). Falls
+        back to :meth:`solve` without a cache folder."""
+        from rom.reduced.export import exported_solve
+
+        if self._exported is False:  # loaded once per model: later calls reuse it
+            fn = exported_solve(self)
+            self._exported = None if fn is None else jax.jit(fn)
+        fn = self._exported
+        if fn is None:
+            return self.solve(mu)
+        a = activation_history(mu, self.times)
+        t0 = time.perf_counter()
+        out = jax.tree.map(np.asarray, fn(jnp.asarray(a)))
+        return self._finish(out, a, time.perf_counter() - t0)
+
+    def solve_many(self, mus, vectorize: bool | None = None, workers: int | None = None,
+                   done=None) -> list[ReducedSolution]:
+        """Outputs of several profiles in one call, in their order. ``vectorize``: ``vmap``
+        over the profiles with a fixed number of Newton evaluations per step (the batched
+        path), a member it flags as unconverged solved again by the robust path; else robust
+        solves (the compiled program of :meth:`solve`: no second compilation), ``workers`` of
+        them at a time in threads (default: the usable cores; JAX runs a solve without the
+        GIL, so the cores share the batch). ``None`` (default): vectorised where JAX runs on
+        an accelerator, threads on a CPU (where they measured faster: ``pennate bench rom``).
+        ``done(i, solution)``: called as each profile is solved (progress)."""
+        if vectorize is None:
+            vectorize = jax.default_backend() != "cpu"
+        A = np.stack([activation_history(m, self.times) for m in mus])
+        if not vectorize:
+            return self._threaded(A, workers, done)
+        from rom.reduced.dynamics import solve_vmap
+
+        t0 = time.perf_counter()
+        out = jax.tree.map(np.asarray, solve_vmap(self.op, jnp.asarray(self.times),
+                                                  jnp.asarray(A), self.control))
+        wall = (time.perf_counter() - t0) / len(mus)
+        res = [self._finish(jax.tree.map(lambda v, i=i: v[i], out), A[i], wall)
+               for i in range(len(mus))]
+        res = [r if r.all_converged else self.solve(A[i]) for i, r in enumerate(res)]
+        if done is not None:
+            for i, r in enumerate(res):
+                done(i, r)
+        return res
+
+    def _threaded(self, A: np.ndarray, workers: int | None, done) -> list[ReducedSolution]:
+        n = len(A)
+        workers = max(1, min(n, workers or len(os.sched_getaffinity(0))))
+        out: list = [None] * n
+        lock = threading.Lock()
+
+        def one(i):
+            out[i] = self.solve(A[i])
+            if done is not None:
+                with lock:  # one report at a time
+                    done(i, out[i])
+
+        if n:
+            one(0)  # compiles (once) before the threads share the program
+        with ThreadPoolExecutor(workers) as pool:
+            for f in [pool.submit(one, i) for i in range(1, n)]:
+                f.result()  # re-raises a worker's error
+        return out
+
+    def roi_outputs(self, fields) -> dict[str, np.ndarray]:
+        """The RoI columns from the RoI points' fields (F-bar, S, S_vol), each (nt, m, ...),
+        averaged by the full model's :class:`~fullfe.muscle.outputs.Sampler`."""
+        Fb, S, S_vol = (np.asarray(x) for x in fields)
+        with np.errstate(invalid="ignore"):  # the steps after a failed one are inf
+            qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m) each
+        e, q = self.roi_points
+        full = {}
+        for k, v in qp.items():  # (nt, m) at the RoI points -> (nt, n_belly, 4)
+            full[k] = np.full((v.shape[0],) + self.sampler.wdet.shape, np.nan)
+            full[k][:, e, q] = v
+        means = self.sampler.rois(full)
+        return {roi_column(r, q): means[r][q] for r in means for q in QUANTITIES}
+
+    def _finish(self, out: dict, a: np.ndarray, wall: float) -> ReducedSolution:
+        history = History(self.times, a, out["force"], self.roi_outputs(out["fields"]))
+        return ReducedSolution(history, out["q"], out["iterations"], out["cutbacks"],
+                               out["converged"], wall, self.estimate(out, a),
+                               out.get("tangents"))
+
+    def features(self, out: dict, a: np.ndarray) -> dict | None:
+        """The indicator's features of a converged solve (``out``: its saved arrays), or
+        None without an indicator or when the solve did not converge."""
+        if not self.op.indicator or not np.all(out["converged"]):
+            return None
+        envelope = getattr(self.reductor, "envelope", {}) or {}
+        return features(out, self.n_modes, a, self.times, envelope)
+
+    def estimate(self, out: dict, a: np.ndarray) -> ErrorEstimate | None:
+        """The solve's :class:`~rom.estimate.trust.ErrorEstimate`: not converged, uncalibrated, or
+        the calibrated error model's estimates and bounds (None without an indicator)."""
+        if not self.op.indicator:
+            return None
+        f = self.features(out, a)
+        env = getattr(self.reductor, "envelope", {}) or {}
+        if f is None:
+            return ErrorEstimate.judge({}, {}, {}, False, beyond(a, self.times, env))
+        model = getattr(self.reductor, "error_model", None)
+        if model is None:
+            return ErrorEstimate(f, {}, {}, True, ("no calibrated error model",))
+        x = vector(f)
+        est, up = model.predict(x)
+        outside = beyond(a, self.times, env) + model.beyond(x)
+        if outside:  # no calibration covers it: no bound there
+            up = {g: float("inf") for g in up}
+        return ErrorEstimate.judge(f, est, up, True, outside)
+
+
+def require_converged(sol: ReducedSolution, name: str) -> ReducedSolution:
+    """``sol`` if every step converged, else a clear error naming the step."""
+    if not sol.all_converged:
+        k = int(np.argmin(sol.converged))
+        raise ValueError(f"the reduced model did not converge at step {k} "
+                         f"(t = {sol.history.times[k]:.3g} s) for {name}")
+    return sol

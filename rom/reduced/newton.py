@@ -1,0 +1,197 @@
+r"""Newton for the reduced equilibrium of one step, with the step's history frozen.
+
+Converged when the Newton correction of the current iterate is small,
+:math:`\|K^{-1}R(q)\| \le` ``xtol`` :math:`\|q\|` + ``xatol``: the reduced residual measured
+in displacement units through the tangent; or when the residual itself is below the full
+model's absolute floor ``ratol`` (N: round-off, where a near-zero state cannot meet a relative
+test). It is checked at an iterate that was evaluated, so that the accepted iterate's internal
+states are those of that evaluation (no update pass).
+
+Two variants, one step each:
+
+- :func:`robust`: a chord iteration (simplified Newton) in a ``while_loop``. The tangent's LU
+  factors are kept across iterations and across steps, and refreshed only where the chord
+  contracts too slowly (:data:`RATE`), where it does not contract (the tangent is then
+  evaluated at the same iterate before stepping on), after a trial that inverts an element
+  (halved), and at a step that has none (the start, a retry). Each iteration evaluates the
+  residual alone; the convergence test is the one above, with the kept factors. It is
+  damped where a trial inverts an element, has the full model's divergence guard and
+  returns ``converged = False`` instead of raising; :mod:`rom.reduced.dynamics` then cuts the step
+  back.
+- :func:`fixed`: a fixed number of full Newton evaluations, no ``while_loop`` and no
+  ``cond``, so that ``vmap`` over many histories computes only what each needs; a member
+  that it flags as unconverged is solved again by the robust path.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.linalg import lu_factor, lu_solve
+
+from rom.reduced import operator as opr
+
+DIVERGENCE = 1e4
+"""Give up (and cut back) when |R| exceeds this multiple of its smallest value in the step."""
+
+RATE = 0.25
+"""The chord iteration refreshes its tangent when a correction is more than this fraction of
+the one before (a contraction rate this slow costs more residuals than a tangent saves);
+with a rate below it, the convergence test's correction is within 1/(1 - RATE) of the
+error of the iterate."""
+
+
+NEAR = 1e-4
+"""Where the correction is more than this fraction of ``|q|`` the next evaluation has a fresh
+tangent (quadratic convergence from there); nearer, the kept factors iterate on."""
+
+
+class NewtonControl(NamedTuple):
+    """Newton's control (hashable: a static argument of the jitted solves).
+
+    ``xtol``/``xatol``/``ratol``: the convergence tests above; ``max_iter``: evaluations per step;
+    ``max_halvings``: damping halvings of one trial; ``max_cutbacks``: halvings of a step
+    (:mod:`rom.reduced.dynamics`); ``fixed_evaluations``: of the batched path; ``predictor``:
+    ``'activation'`` (the last increment scaled by the activation's) or ``'time'``;
+    ``chord``: keep the tangent's factors across iterations and steps (:func:`robust`), else
+    a fresh tangent at every evaluation that is not within :data:`NEAR` of convergence.
+    """
+
+    xtol: float
+    xatol: float = 1e-10  # cm: far below any displacement of interest, above round-off
+    ratol: float = 1e-9  # N: the full model's absolute residual floor
+    max_iter: int = 25
+    max_halvings: int = 8
+    max_cutbacks: int = 6
+    fixed_evaluations: int = 3
+    predictor: str = "activation"
+    chord: bool = False
+
+
+class Factors(NamedTuple):
+    """The LU factors of a reduced tangent (:func:`jax.scipy.linalg.lu_factor`)."""
+
+    lu: jax.Array  # (r, r)
+    piv: jax.Array  # (r,)
+
+    @staticmethod
+    def none(r: int, dtype) -> Factors:
+        return Factors(jnp.eye(r, dtype=dtype), jnp.arange(r, dtype=jnp.int32))
+
+    @staticmethod
+    def of(K) -> Factors:
+        return Factors(*lu_factor(K))
+
+    def solve(self, R):
+        return lu_solve((self.lu, self.piv), R)
+
+
+class _It(NamedTuple):
+    q: jax.Array  # last accepted iterate
+    rmin: jax.Array  # the smallest |R| so far (divergence guard)
+    factors: Factors  # the tangent's, kept
+    dq: jax.Array  # the correction from q
+    alpha: jax.Array  # the trial is q + alpha dq
+    fresh: jax.Array  # the trial's evaluation computes (and factors) the tangent
+    last: jax.Array  # |dq| of the last correction with these factors (inf: none yet)
+    parts: tuple  # the accepted evaluation's parts
+    evaluations: jax.Array
+    tangents: jax.Array
+    halvings: jax.Array
+    done: jax.Array
+    failed: jax.Array
+
+
+def _small(q, dq, ctl, rn=jnp.inf):
+    return (jnp.linalg.norm(dq) <= ctl.xtol * jnp.linalg.norm(q) + ctl.xatol) | (rn <= ctl.ratol)
+
+
+def _evaluate(op, x, frozen, a, factors: Factors, fresh):
+    def with_tangent(_):
+        R, K, parts, jmin = opr.residual_tangent(op, x, frozen, a)
+        return R, Factors.of(K), parts, jmin
+
+    def without(_):
+        R, parts, jmin = opr.residual(op, x, frozen, a)
+        return R, factors, parts, jmin
+
+    return jax.lax.cond(fresh, with_tangent, without, None)
+
+
+def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
+    """The chord iteration from ``q0`` with the tangent ``factors`` (``fresh``: evaluate a
+    tangent at ``q0`` instead). Returns ``(q, factors, parts, evaluations, tangents,
+    converged)``."""
+    it = _It(q0, jnp.array(jnp.inf, q0.dtype), factors, jnp.zeros_like(q0),
+             jnp.array(0.0, q0.dtype), jnp.asarray(fresh) | (not ctl.chord),
+             jnp.array(jnp.inf, q0.dtype),
+             opr.parts_like(op, frozen, a), jnp.array(0), jnp.array(0), jnp.array(0),
+             jnp.array(False), jnp.array(False))
+
+    def cond(c: _It):
+        return ~c.done & ~c.failed
+
+    def body(c: _It):
+        x = c.q + c.alpha * c.dq
+        R, fac, parts, jmin = _evaluate(op, x, frozen, a, c.factors, c.fresh)
+        rn = jnp.linalg.norm(R)
+        dq = -fac.solve(R)
+        dn = jnp.linalg.norm(dq)
+        sane = jnp.isfinite(rn) & jnp.all(jnp.isfinite(dq)) & (jmin > 0)
+        done = sane & _small(x, dq, ctl, rn)
+        far = dn > NEAR * jnp.linalg.norm(x)  # far from converged: Newton's quadratic steps
+        # kept factors whose correction is far or did not shrink (without the chord: a
+        # residual-only check that did not converge): the tangent here, before stepping on
+        shrunk = (dn < c.last) if ctl.chord else jnp.array(False)
+        again = sane & ~done & ~c.fresh & (far | ~shrunk)
+        ok = sane & ~again
+        slow = ~c.fresh & (dn > RATE * c.last)  # the kept factors contract slowly
+        renew = ok & ~done & (far | slow)
+        halvings = jnp.where(sane, 0, c.halvings + 1)
+        n = c.evaluations + 1
+        pick = lambda u, v: jax.tree.map(lambda s, t: jnp.where(ok | done, s, t), u, v)  # noqa
+        return _It(q=jnp.where(sane, x, c.q),
+                   rmin=jnp.where(sane, jnp.minimum(c.rmin, rn), c.rmin),
+                   factors=jax.tree.map(lambda s, t: jnp.where(sane, s, t), fac, c.factors),
+                   dq=jnp.where(ok, dq, c.dq),
+                   alpha=jnp.where(again, 0.0, jnp.where(sane, 1.0, 0.5 * c.alpha)),
+                   fresh=again | ~sane | renew,
+                   last=jnp.where(ok, dn, jnp.where(again, jnp.inf, c.last)),
+                   parts=pick(parts, c.parts), evaluations=n,
+                   tangents=c.tangents + c.fresh.astype(c.tangents.dtype), halvings=halvings,
+                   done=done,
+                   failed=((n >= ctl.max_iter) | (halvings > ctl.max_halvings)
+                           | (sane & (rn > DIVERGENCE * c.rmin))))
+
+    out = jax.lax.while_loop(cond, guarded(cond, body), it)
+    return out.q, out.factors, out.parts, out.evaluations, out.tangents, out.done
+
+
+def guarded(cond, body):
+    """``body`` that leaves a finished member unchanged: under ``vmap`` a ``while_loop`` runs
+    until every member's ``cond`` is false, applying the body to those already done."""
+    def run(c):
+        new = body(c)
+        go = cond(c)
+        return jax.tree.map(lambda n, o: jnp.where(go, n, o), new, c)
+
+    return run
+
+
+def fixed(op, q0, frozen, a, ctl: NewtonControl):
+    """``ctl.fixed_evaluations`` full Newton evaluations from ``q0`` (a tangent at each), the
+    last only checking convergence; no ``while_loop``, no ``cond``. Returns ``(q, factors,
+    parts, evaluations, tangents, converged)``."""
+    q = q0
+    R, K, parts, jmin = opr.residual_tangent(op, q, frozen, a)
+    ok, dq = jmin > 0, -jnp.linalg.solve(K, R)
+    for _ in range(ctl.fixed_evaluations - 1):
+        q = q + dq
+        R, K, parts, jmin = opr.residual_tangent(op, q, frozen, a)
+        dq = -jnp.linalg.solve(K, R)
+        ok = ok & (jmin > 0)
+    converged = ok & jnp.all(jnp.isfinite(dq)) & _small(q, dq, ctl, jnp.linalg.norm(R))
+    n = jnp.asarray(ctl.fixed_evaluations)
+    return q, Factors.of(K), parts, n, n, converged

@@ -1,0 +1,245 @@
+r"""The hyper-reduced operator: the reduced internal force and tangent as sums over a set of
+Gauss points (an empirical cubature), each point carrying its own reduced operator.
+
+At a point :math:`p` of element :math:`e` the reduced model stores :math:`G_p = D_p\Phi_e`
+(8, r): the rows of the point's and the element centre's deformation gradients in the reduced
+coordinates (:mod:`rom.reduced.pointwise`; :math:`\Phi_e` the basis rows at the element's dofs, zero
+on the supports). Then :math:`f_p = f_0 + G_p q`, with no element gather and no full-space
+vector, and
+
+.. math::
+    R(q) = t\sum_p G_p^T d_p(f_p), \qquad K(q) = t\sum_p G_p^T A_p(f_p)\,G_p,
+
+:math:`t` the thickness, :math:`d_p` the point's force in ``f`` with its cubature weight
+:math:`\omega_p` folded in, :math:`A_p = \partial d_p/\partial f`. With every point of every
+element at :math:`\omega_p = w_p\det J` this is exactly the plain Galerkin projection of the
+full model (the mean dilatation of a bilinear element is :math:`J` at its centre); a test holds
+it against the full model's assembly.
+
+The outputs come from real points (``fullfe/MODEL.md``, the reduced model's notes): the force
+from the points of the bottom-support elements (every point, exact weights: :math:`-t\sum_p
+h_p\cdot d_p`, :math:`h_p = D_p m_p` of the mask :math:`m_p` of the support's y dofs), the RoI
+quantities from the RoI Gauss points, whose internal states are tracked too.
+
+Within a step the history terms of every point are frozen (``material.freeze``): Newton
+evaluates ``stress_frozen`` only, and the accepted evaluation's parts give the new states
+(:func:`advance`), with no separate update pass.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fullfe.fem.point import point_frozen_stress
+from fullfe.materials.kinematics import plane_strain_c
+from rom.reduced.pointwise import IDENTITY, cbar, fbar, point_force, point_force_tangent
+
+_P = (None, 0, 0, 0, None)  # vmap over points: material and activation shared
+
+
+class Points(NamedTuple):
+    """Gauss points of one material group, each with its reduced operator."""
+
+    G: jax.Array  # (P, 8, r): rows of (vec F at the point, vec F at the element centre)
+    weight: jax.Array  # (P,): cubature weight (area, cm^2) in the reduced residual
+
+    @property
+    def size(self) -> int:
+        return int(self.weight.shape[0])
+
+
+def point_operators(phi_e, dN_point, dN_centre) -> np.ndarray:
+    r""":math:`G = D\Phi_e` (P, 8, r) of points whose elements have basis rows ``phi_e``
+    (P, 8, r) (node-major dofs) and shape-function gradients ``dN_point``, ``dN_centre``
+    (P, 4, 2) at the point and at the element centre: :math:`F_{ij} = \delta_{ij} + \sum_a
+    u_{a,i}\,\partial N_a/\partial X_j`."""
+    phi_e = np.asarray(phi_e)
+    phi = phi_e.reshape(phi_e.shape[:1] + (4, 2) + phi_e.shape[2:])  # (P, node, i, r)
+    rows = [np.einsum("paj,pair->pijr", dN, phi).reshape(phi.shape[:1] + (4,) + phi.shape[3:])
+            for dN in (dN_point, dN_centre)]
+    return np.concatenate(rows, axis=1)
+
+
+def force_rows(mask, dN_point, dN_centre) -> np.ndarray:
+    """:math:`h = D m` (P, 8) of each point's mask ``m`` (P, 8) of element dofs."""
+    m = np.asarray(mask).reshape(-1, 4, 2)
+    return np.concatenate([np.einsum("paj,pai->pij", dN, m).reshape(m.shape[0], 4)
+                           for dN in (dN_point, dN_centre)], axis=1)
+
+
+class CubatureOperator(eqx.Module):
+    """Materials and point sets of every group.
+
+    ``newton[g]``: the cubature points of group ``g`` (Newton evaluates these);
+    ``force[g]`` and ``force_rows[g]``: the points of the bottom-support elements and, per
+    point, :math:`h_p` (P, 8) (force = :math:`-t\\sum_p h_p\\cdot d_p`, minus the support's
+    reaction); ``roi``: the RoI Gauss points of the belly group ``roi_group``;
+    ``indicator[g]``: the points of an independent second cubature whose operators carry
+    extra modes (the error indicator's, :mod:`rom.estimate.indicator`), or ``()`` without one.
+    """
+
+    materials: tuple
+    newton: tuple
+    force: tuple
+    force_rows: tuple
+    roi: Points
+    thickness: float
+    roi_group: int = eqx.field(static=True)
+    indicator: tuple = ()
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.newton[0].G.shape[-1])
+
+    @property
+    def n_points(self) -> int:
+        return sum(p.size for p in self.newton)
+
+
+def point_f(pts: Points, q):
+    """``f`` (P, 8) at the points at reduced coordinates ``q`` (one matrix-vector product;
+    an indicator set's extra modes at zero)."""
+    r = pts.G.shape[-1]
+    if q.shape[0] < r:
+        q = jnp.concatenate([q, jnp.zeros(r - q.shape[0], q.dtype)])
+    return (pts.G.reshape(-1, r) @ q).reshape(-1, 8) + jnp.asarray(IDENTITY, q.dtype)
+
+
+def point_c(pts: Points, q):
+    """The plane-strain Voigt C-bar (P, 6) at the points at ``q``."""
+    return jax.vmap(lambda f: plane_strain_c(cbar(f)))(point_f(pts, q))
+
+
+def init_states(material, pts: Points, q):
+    """History-free internal states (pytree, leading axis P) at the points at ``q``."""
+    return jax.vmap(material.init_state)(point_c(pts, q))
+
+
+def all_init_states(op: CubatureOperator, q) -> tuple:
+    """``(newton states per group, force states per group, RoI states, indicator states per
+    group)`` at ``q``."""
+    mats = op.materials
+    return (tuple(init_states(m, p, q) for m, p in zip(mats, op.newton, strict=True)),
+            tuple(init_states(m, p, q) for m, p in zip(mats, op.force, strict=True)),
+            init_states(mats[op.roi_group], op.roi, q),
+            tuple(init_states(m, p, q) for m, p in zip(mats, op.indicator, strict=True))
+            if op.indicator else ())
+
+
+def indicator_residual(op: CubatureOperator, q, states, dt, a):
+    """The second cubature's reduced residual in the enriched basis, (r + m,) (zeros (1,)
+    without an indicator), and the indicator points' new states."""
+    if not op.indicator:
+        return jnp.zeros(1, q.dtype), ()
+    R, new = 0.0, []
+    for mat, pts, st in zip(op.materials, op.indicator, states, strict=True):
+        d, ns, _, _ = _update(mat, pts, q, st, dt, a)
+        R = R + _project(pts, d)
+        new.append(ns)
+    return R * op.thickness, tuple(new)
+
+
+def freeze(material, states, dt):
+    """The step's frozen history terms at every point (pytree, leading axis P); ``()`` for a
+    material without internal state."""
+    if not jax.tree.leaves(states):
+        return ()
+    return jax.vmap(material.freeze, in_axes=(0, None))(states, dt)
+
+
+def advance(material, states, parts, dt):
+    """The points' states at the end of the step from the accepted evaluation's ``parts``."""
+    if not jax.tree.leaves(states):
+        return ()
+    return jax.vmap(material.advance, in_axes=(0, 0, None))(states, parts, dt)
+
+
+def _project(pts: Points, d):
+    """:math:`\\sum_p G_p^T d_p` (r,) of point forces ``d`` (P, 8), one product."""
+    return d.reshape(-1) @ pts.G.reshape(-1, pts.G.shape[-1])
+
+
+def residual(op: CubatureOperator, q, frozen, a):
+    """Reduced residual (r,), per group the evaluation's parts, and the smallest J."""
+    R, parts, jmin = 0.0, [], jnp.inf
+    for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
+        d, (_, _, pp), jm = jax.vmap(point_force, in_axes=_P)(
+            mat, point_f(pts, q), pts.weight, fz, a)
+        R = R + _project(pts, d)
+        parts.append(pp)
+        jmin = jnp.minimum(jmin, jnp.min(jm))
+    return R * op.thickness, tuple(parts), jmin
+
+
+def residual_tangent(op: CubatureOperator, q, frozen, a):
+    """Reduced residual (r,), tangent (r, r), the parts and the smallest J. The tangent's
+    projection is one matrix product: :math:`[G_p]^T [A_p G_p]` over all points."""
+    R, K, parts, jmin = 0.0, 0.0, [], jnp.inf
+    for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
+        d, A, (_, _, pp), jm = jax.vmap(point_force_tangent, in_axes=_P)(
+            mat, point_f(pts, q), pts.weight, fz, a)
+        R = R + _project(pts, d)
+        n = pts.G.shape[-1]
+        Y = jnp.matmul(A, pts.G)  # (P, 8, r)
+        K = K + pts.G.reshape(-1, n).T @ Y.reshape(-1, n)
+        parts.append(pp)
+        jmin = jnp.minimum(jmin, jnp.min(jm))
+    return R * op.thickness, K * op.thickness, tuple(parts), jmin
+
+
+def _point_shapes(material, frozen, a):
+    """The shapes of one point's ``(S, S_vol, parts)``, traced for that point alone (the
+    solver's loops need zeros of them: tracing a whole residual for its shapes was a large
+    part of the compilation time)."""
+    one = jax.tree.map(lambda x: x[0], frozen)
+    return jax.eval_shape(lambda: point_frozen_stress(material, jnp.ones(3), one, a)[1])
+
+
+def _zeros(shapes, n: int):
+    return jax.tree.map(lambda s: jnp.zeros((n,) + s.shape, s.dtype), shapes)
+
+
+def parts_like(op: CubatureOperator, frozen, a) -> tuple:
+    """Zeros in the structure of :func:`residual`'s parts (per group, leading axis P)."""
+    return tuple(_zeros(_point_shapes(m, fz, a)[2], p.size)
+                 for m, p, fz in zip(op.materials, op.newton, frozen, strict=True))
+
+
+def outputs_like(op: CubatureOperator, roi_states, q):
+    """Zeros in the structure of a step's outputs: ``(force, ((F-bar, S, S_vol) at the RoI
+    points, indicator residual))`` (:func:`outputs`, :func:`indicator_residual`)."""
+    m = op.roi.size
+    mat = op.materials[op.roi_group]
+    S, S_vol, _ = _point_shapes(mat, freeze(mat, roi_states, 1.0), 0.0)
+    n_ind = op.indicator[0].G.shape[-1] if op.indicator else 1
+    fields = (jnp.zeros((m, 2, 2), q.dtype), _zeros(S, m), _zeros(S_vol, m))
+    return jnp.zeros((), q.dtype), (fields, jnp.zeros(n_ind, q.dtype))
+
+
+def _update(material, pts: Points, q, states, dt, a, f=None):
+    """One stress update at the points: (point forces d (P, 8), new states, S, S_vol)."""
+    fz = freeze(material, states, dt)
+    f = point_f(pts, q) if f is None else f
+    d, (S, S_vol, parts), _ = jax.vmap(point_force, in_axes=_P)(material, f, pts.weight, fz,
+                                                                 a)
+    return d, advance(material, states, parts, dt), S, S_vol
+
+
+def outputs(op: CubatureOperator, q, force_states, roi_states, dt, a):
+    """At an accepted ``q``: the force (N), the new force-point and RoI states, and the RoI
+    points' (F-bar (m, 2, 2), S, S_vol (m, 6))."""
+    force, new_force = 0.0, []
+    for mat, pts, h, st in zip(op.materials, op.force, op.force_rows, force_states,
+                               strict=True):
+        d, new, _, _ = _update(mat, pts, q, st, dt, a)
+        force = force - op.thickness * jnp.sum(h * d)
+        new_force.append(new)
+    mat, pts = op.materials[op.roi_group], op.roi
+    f = point_f(pts, q)
+    _, new_roi, S, S_vol = _update(mat, pts, q, roi_states, dt, a, f)
+    return force, tuple(new_force), new_roi, (jax.vmap(fbar)(f), S, S_vol)

@@ -1,0 +1,1 @@
+"""Tests of the analysis, the command line and the explorer."""

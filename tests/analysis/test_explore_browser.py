@@ -1,0 +1,124 @@
+"""`pennate explore` in a real browser: Debian's chromium through Selenium (tests/helpers.py).
+
+It opens the page, moves a slider, waits until the force trace changes, and saves a
+screenshot. The same test measures the change-to-redraw time: with
+``PENNATE_EXPLORE_ROM=out/rom/rom.npz PENNATE_EXPLORE_REPEATS=10`` it runs on that model and
+logs the times of ten changes (``-o log_cli=true --log-cli-level=INFO`` shows them);
+``PENNATE_EXPLORE_MAP=hide`` hides the belly map first.
+"""
+
+import logging
+import os
+import statistics
+import time
+
+import pytest
+
+try:
+    import dash  # noqa: F401
+except ImportError:
+    if os.environ.get("CI", "").lower() == "true":
+        raise  # under CI the explorer's extra is installed: a missing Dash is a failure
+    pytest.skip("pennate explore needs Dash: pip install -e '.[explore]'",
+                allow_module_level=True)
+
+from analysis.explore.app import build_app, serve_in_thread, warm
+from analysis.explore.session import Session
+from tests.helpers import browser
+
+log = logging.getLogger(__name__)
+FORCE = ("var g = document.querySelector('#time-graph .js-plotly-plot');"
+         "if (!g || !g.data) return null; var t = g.data.find(t => t.name === 'force');"
+         "return t ? JSON.stringify(t.y) : null;")
+A0 = '[id=\'{"family":"rhr","key":"A0","type":"param"}\'] [role=slider]'
+# In-page clock: the key press and the force graph's next redraw (plotly_afterplot), without
+# the WebDriver's round trips.
+CLOCK = ("window.__t = {}; document.addEventListener('keydown', "
+         "() => { window.__t = {key: performance.now()}; }, true);"
+         "document.querySelector('#time-graph .js-plotly-plot').on('plotly_afterplot', () => {"
+         "if (window.__t.key && !window.__t.plot) window.__t.plot = performance.now(); });")
+
+
+@pytest.fixture(scope="module")
+def driver(tmp_path_factory):
+    d = browser(tmp_path_factory.mktemp("chromium"), 1400, 1700)  # skips without chromium
+    yield d
+    d.quit()
+
+
+@pytest.fixture(scope="module")
+def url(driver, request):
+    path = os.environ.get("PENNATE_EXPLORE_ROM") or request.getfixturevalue("e2e")[0]
+    session = Session.from_file(path)
+    warm(session)
+    server = serve_in_thread(build_app(session))
+    yield f"http://127.0.0.1:{server.port}/"
+    server.shutdown()
+    session.close()
+
+
+def _redraw_ms(driver, act) -> tuple[float, float]:
+    """Milliseconds from ``act()`` (a key press on a control) until the force trace's data
+    differs: seen from the test (WebDriver polling) and in the page (key press to the force
+    graph's redraw)."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    before = driver.execute_script(FORCE)
+    t0 = time.perf_counter()
+    act()
+    WebDriverWait(driver, 60, poll_frequency=0.005).until(
+        lambda d: d.execute_script(FORCE) not in (None, before))
+    outside = 1e3 * (time.perf_counter() - t0)
+    t = driver.execute_script("return window.__t")
+    return outside, (t["plot"] - t["key"]) if t and "plot" in t else float("nan")
+
+
+def test_slider_redraws_force_and_bad_input_is_inline(driver, url, tmp_path):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    driver.get(url)
+    WebDriverWait(driver, 60).until(lambda d: d.execute_script(FORCE))
+    resources = driver.execute_script(
+        "return performance.getEntriesByType('resource').map(e => e.name)")
+    assert all(r.startswith(url) for r in resources), resources  # nothing from a CDN
+    driver.execute_script(CLOCK)
+    if os.environ.get("PENNATE_EXPLORE_MAP") == "hide":  # measuring without the belly map
+        driver.find_element(By.CSS_SELECTOR, "#map-show input").click()
+        WebDriverWait(driver, 30).until(lambda d: d.execute_script(
+            "var g = document.querySelector('#map-graph .js-plotly-plot');"
+            "return g && g.data && g.data.length === 0;"))
+    thumb = driver.find_element(By.CSS_SELECTOR, A0)
+    n = int(os.environ.get("PENNATE_EXPLORE_REPEATS", "1"))
+    new = []
+    for _ in range(n):  # measuring (n > 1): let the belly map of the last change finish first
+        time.sleep(1.5 if n > 1 else 0.0)
+        new.append(_redraw_ms(driver, lambda: thumb.send_keys(Keys.ARROW_RIGHT)))
+    time.sleep(1.5 if n > 1 else 0.0)
+    cached = _redraw_ms(driver, lambda: thumb.send_keys(Keys.ARROW_LEFT))
+    for i, what in enumerate(("seen by the test", "in the page")):
+        ms = [x[i] for x in new]
+        log.info(f"explore: change-to-redraw {what} (ms): " + ", ".join(f"{x:.0f}" for x in ms))
+        log.info(f"explore: change-to-redraw {what}: new history median "
+                 f"{statistics.median(ms):.0f} ms (min {min(ms):.0f}, max {max(ms):.0f}, "
+                 f"n = {n}); cached {cached[i]:.0f} ms")
+    log.info("explore: " + driver.find_element(By.ID, "timing").text)
+    shot = tmp_path / "explore.png"
+    driver.save_screenshot(str(shot))
+    assert shot.stat().st_size > 10_000
+    # bad input: an inline message, the last good plot kept, the page still live
+    driver.find_element(By.XPATH, "//label[contains(., 'free-form')]").click()
+    WebDriverWait(driver, 60).until(lambda d: "free-form" in d.find_element(By.ID, "timing")
+                                    .text)
+    good = driver.execute_script(FORCE)
+    cell = driver.find_element(By.CSS_SELECTOR, '[id=\'{"row":1,"type":"pt-a"}\']')
+    cell.clear()
+    cell.send_keys("1.5" + Keys.ENTER)
+    error = driver.find_element(By.ID, "profile-error")
+    WebDriverWait(driver, 30).until(lambda d: "outside the allowed range" in error.text)
+    assert driver.execute_script(FORCE) == good
+    cell.clear()
+    cell.send_keys("0.3" + Keys.ENTER)
+    WebDriverWait(driver, 60).until(lambda d: error.text == "")
+    assert driver.execute_script(FORCE) != good

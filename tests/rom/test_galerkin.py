@@ -1,0 +1,60 @@
+"""The reduced model with every mode and every Gauss point at its exact weight (and no lag
+of the fibre rate) is the full model."""
+
+import numpy as np
+import pytest
+
+from fullfe.muscle.history import ROI_NAMES
+from fullfe.muscle.model import build_model
+from rom.reduced.newton import NewtonControl
+from rom.reduction.reductor import GalerkinReductor
+from rom.reduction.snapshots import fe_snapshots
+from tests.helpers import rel
+
+PROFILE = "NL10_A0.3"
+
+
+@pytest.fixture(scope="module")
+def full_rank(coarse_cfg):
+    fom = build_model(coarse_cfg)
+    fe = fe_snapshots(fom, PROFILE)
+    reductor = GalerkinReductor(fom, np.eye(int((~fom.problem.constrained()).sum())))
+    # rate_lag = 0: the full model's backward-difference fibre rate, the same discrete
+    # equations; a tight Newton tolerance, so that what remains is the FE's own tolerance
+    control = NewtonControl(xtol=1e-12)
+    return fe, reductor, reductor.reduce(rate_lag=0.0, control=control).solve(PROFILE)
+
+
+def test_full_rank_rom_reproduces_the_fe_force(full_rank):
+    fe, _, rom = full_rank
+    assert rom.all_converged
+    assert np.max(fe.history.force) > 0.1  # a real contraction, not a trivial zero
+    assert rel(rom.history.force, fe.history.force) < 5e-9  # measured 6.2e-10
+
+
+def test_full_rank_rom_reproduces_displacements_and_roi_outputs(full_rank):
+    fe, reductor, rom = full_rank
+    assert rel(reductor.reconstruct(rom.q), fe.u) < 5e-9  # measured 7.7e-10
+    for roi in ROI_NAMES:
+        for q in ("p", "p_hyd", "e1", "gmax", "evol"):
+            # measured at most 4.3e-9 (A, p_hyd): the FE's Newton tolerance; margin 7x
+            assert rel(rom.history[f"{roi}_{q}"], fe.history[f"{roi}_{q}"]) < 3e-8, (roi, q)
+
+
+def test_reconstruct_is_zero_on_the_supports(full_rank):
+    _, reductor, rom = full_rank
+    u = reductor.reconstruct(rom.q).reshape(rom.q.shape[0], -1)
+    assert np.all(u[:, ~reductor.free] == 0.0)
+    np.testing.assert_allclose(reductor.project(reductor.reconstruct(rom.q)), rom.q,
+                               atol=1e-14)
+
+
+def test_reductor_refuses_bad_input(coarse_cfg):
+    fom = build_model(coarse_cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    with pytest.raises(ValueError, match="basis"):
+        GalerkinReductor(fom, np.eye(n_free + 2))
+    with pytest.raises(ValueError, match="weights"):
+        GalerkinReductor(fom, np.eye(n_free), weights=-np.ones((fom.mesh.t.shape[1], 4)))
+    with pytest.raises(ValueError, match="weights"):
+        GalerkinReductor(fom, np.eye(n_free), weights=np.ones(fom.mesh.t.shape[1]))
