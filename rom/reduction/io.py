@@ -96,12 +96,25 @@ def _read(path: Path, arrays: bool):
         with np.load(path, allow_pickle=False) as f:
             meta = json.loads(str(f["meta"]))
             data = {k: f[k] for k in f.files if k != "meta"} if arrays else None
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+    except ValueError as err:
+        if "Object arrays" in str(err) or _pickled(path):
+            raise ValueError(f"'{path}' holds pickled Python objects, which pennate never "
+                             f"loads: a reduced model file holds plain arrays and JSON "
+                             f"(`pennate rom train` writes one)") from err
+        raise ValueError(f"'{path}' is not a readable reduced model file (corrupt or "
+                         f"truncated?): {err}") from err
+    except (OSError, KeyError, EOFError, zipfile.BadZipFile) as err:
         raise ValueError(f"'{path}' is not a readable reduced model file (corrupt or "
                          f"truncated?): {err}") from err
     if not isinstance(meta, dict):
         raise ValueError(f"'{path}': its metadata is not a JSON object")
     return meta, data
+
+
+def _pickled(path: Path) -> bool:
+    """Whether the file starts as a pickle does (protocol 2 or later)."""
+    with open(path, "rb") as f:
+        return f.read(1) == b"\x80"
 
 
 def read_meta(path: str | Path) -> dict:

@@ -1,5 +1,7 @@
 """Saving and loading a reduced model keeps its basis and weights and checks the model."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -145,3 +147,39 @@ def test_bad_arrays_are_refused(coarse_cfg, tmp_path, name, value, match):
     np.savez(tmp_path / "bad.npz", meta=json.dumps(meta), **arrays)
     with pytest.raises(ValueError, match=match):
         load_reductor(tmp_path / "bad.npz", fom)
+
+
+@pytest.mark.parametrize(("kind", "match"), [
+    ("pickle", "holds pickled Python objects, which pennate never loads"),
+    ("object array", "holds pickled Python objects, which pennate never loads"),
+    ("wrong format", r"is not a pennate-rom/\d+ file \(format 'someone-else/1'\)"),
+])
+def test_a_bad_model_file_is_a_clear_error_with_exit_status_2(coarse_cfg, tmp_path, capsys, kind,
+                                                               match):
+    """`pennate query` on a pickled, object-array or foreign model file: nothing unpickled,
+    a message that names the file and what is wrong, status 2, nothing written."""
+    import json
+    import pickle
+
+    from analysis.cli import main
+
+    fom = build_model(coarse_cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, np.eye(n_free)[:, :3]))
+    with np.load(path, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    bad = tmp_path / "bad.npz"
+    if kind == "pickle":
+        bad.write_bytes(pickle.dumps({"meta": meta, **arrays}))
+    elif kind == "object array":
+        np.savez(bad, meta=json.dumps(meta), **{**arrays, "basis": np.array([{}, None])})
+    else:
+        np.savez(bad, meta=json.dumps({**meta, "format": "someone-else/1"}), **arrays)
+    out = tmp_path / "q"
+    status = main(["query", "--local", "--profile", "L_A0.1", "--rom", str(bad), "--out",
+                   str(out), "--no-fallback"])
+    err = capsys.readouterr().err
+    assert status == 2 and str(bad) in err
+    assert re.search(match, err), err
+    assert not out.exists()
