@@ -49,17 +49,19 @@ def _fe(args) -> int:
 
     import numpy as np
 
+    from fullfe.muscle.lengths import get_length
     from fullfe.muscle.profiles import parse_profiles, resolution_warning
     from fullfe.runs.sweep import run_sweep
 
     cfg = _config(args)
     profiles = parse_profiles(args.profiles, duration=float(cfg["time"]["duration"]))
+    length = get_length(args.length, duration=float(cfg["time"]["duration"]))
     times = np.linspace(0.0, float(cfg["time"]["duration"]), int(cfg["time"]["steps"]) + 1)
     for p in profiles:
         if (w := resolution_warning(p, times)) is not None:
             logging.getLogger("pennate").warning(f"warning: {w}")
     failures = run_sweep(profiles, cfg, Path(args.out), jobs=args.jobs, scheduler=args.scheduler,
-                         outputs=_outputs(args.outputs))
+                         outputs=_outputs(args.outputs), length=length)
     if failures:
         print(f"pennate fe: {len(failures)} profile(s) failed: "
               f"{', '.join(f['profile']['name'] for f in failures)}", file=sys.stderr)
@@ -264,6 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--profiles", default="all",
                    help="all | NAME,... (Table 4, e.g. L_A0.1,NL10_A1.0) | spec "
                         "(linear:A0=0.6, nonlinear:k=7,A0=0.6) | a CSV file of t,a")
+    f.add_argument("--length", default=None,
+                   help="the top tendon end's length history (default: isometric): "
+                        "ramp:v=-2 (cm/s, from t/T = 0.5) | ramphold:dL=0.5 (cm) | "
+                        "sine:amp=0.3,f=2 (a work loop) | a CSV file of t,dL (cm, + lengthening)")
     f.add_argument("--config", default=None, help="a TOML file overriding the default model")
     f.add_argument("--out", default="out", help="output folder (default: out)")
     f.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")

@@ -11,6 +11,8 @@ from pathlib import Path
 from typing import Any
 
 DEFAULT_CONFIG = "default.toml"
+UNHASHED = ("rom", "length")
+"""Tables that change no result of the full model (left out of its hash)."""
 
 
 def default_config() -> dict[str, Any]:
@@ -58,10 +60,11 @@ def load_config(path: str | Path | None = None, **overrides: Any) -> dict[str, A
 def config_hash(cfg: dict[str, Any]) -> str:
     """A short stable hash of a configuration (sorted JSON), recorded with every output.
 
-    The ``rom`` table configures the reduced model only, not the full one, so it is left out:
-    changing it does not invalidate the full model's results.
+    The ``rom`` table configures the reduced model only, not the full one, and the ``length``
+    table only bounds what a length history may ask, so both are left out: changing them
+    changes no result of the full model.
     """
-    cfg = {k: v for k, v in cfg.items() if k != "rom"}
+    cfg = {k: v for k, v in cfg.items() if k not in UNHASHED}
     blob = json.dumps(cfg, sort_keys=True, separators=(",", ":")).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 

@@ -1,8 +1,9 @@
-"""The isometric muscle-tendon model of the paper (Figure 1a) as one :class:`Problem`."""
+"""The muscle-tendon model of the paper (Figure 1a) as one :class:`Problem`: isometric, or
+with the top tendon end moved through a length history (:mod:`fullfe.muscle.lengths`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -12,6 +13,7 @@ from fullfe.fem.newton import NewtonOptions
 from fullfe.fem.problem import Problem, Support
 from fullfe.materials import muscle_from_config, tendon_from_config
 from fullfe.muscle.geometry import Geometry, build_mesh, geometry_from_config
+from fullfe.muscle.lengths import LengthHistory, check_length
 from fullfe.muscle.outputs import Sites, sites_from_config
 
 
@@ -37,6 +39,16 @@ class MuscleModel:
     def force_dofs(self) -> np.ndarray:
         """The y dofs of the bottom support: the force is minus their summed reaction."""
         return 2 * self.problem.boundary_nodes("bottom") + 1
+
+    def problem_for(self, length: LengthHistory | None = None) -> Problem:
+        """The problem under ``length``: the top edge moved as a grip by
+        :math:`u_y = \\Delta L(t)`, :math:`u_x = 0` (checked against ``[length]``); None or
+        isometric: :attr:`problem` itself, unchanged."""
+        if length is None or length.isometric:
+            return self.problem
+        check_length(length, self.geometry, self.cfg)
+        grip = Support("top", value=lambda t, X: (0.0, length(t)))
+        return replace(self.problem, supports=[Support("bottom"), grip])
 
     def times(self, steps: int | None = None) -> np.ndarray:
         """The uniform time grid 0..T with ``steps`` steps (default from the configuration)."""

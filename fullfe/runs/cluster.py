@@ -114,11 +114,11 @@ def prepare_worker() -> None:
     os.environ["PENNATE_WORKER_READY"] = "1"
 
 
-def run_on_worker(cfg: dict, profile, out: str, outputs=None) -> dict:
+def run_on_worker(cfg: dict, profile, out: str, outputs=None, length=None) -> dict:
     """A Dask task: :func:`fullfe.runs.task.run_one` on a prepared worker; the result names the
     worker's host."""
     prepare_worker()
-    res = run_one(cfg, profile, out, outputs)
+    res = run_one(cfg, profile, out, outputs, length)
     res["host"] = host_tag()
     return res
 
@@ -175,14 +175,15 @@ def dask_results(tasks: list[Task], scheduler: str, workers: int, where: str = "
 
 def visible(res: dict, task: Task, wait_s: float = VISIBLE_WAIT_S) -> dict:
     """``res``, or a failure if the folder the worker wrote is not complete here."""
-    from fullfe.runs.run import is_complete
+    from fullfe.runs.run import is_complete, run_name
 
     if "failed" in res:
         return res
-    folder = profile_folder(task.out, task.profile.name)
+    folder = profile_folder(task.out, run_name(task.profile, task.length))
     deadline = time.monotonic() + wait_s
     delay = 0.1
-    while not is_complete(folder, res["config_hash"], task.profile, task.outputs):
+    while not is_complete(folder, res["config_hash"], task.profile, task.outputs,
+                          task.length):
         if time.monotonic() > deadline:
             return {"profile": {"name": task.profile.name}, "t": math.nan, "residuals": [],
                     "failed": f"the worker on host {res.get('host', '?')} wrote '{folder}', "

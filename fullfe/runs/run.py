@@ -1,4 +1,4 @@
-"""One isometric contraction of the muscle model: solve, sample the outputs, write the files.
+"""One contraction of the muscle model: solve, sample the outputs, write the files.
 
 Layout of ``<out>/fe/<profile>/``: ``timeseries.csv`` (t, activation, force, then
 ``<RoI>_<q>``), ``lines.csv`` (long format), ``snapshots.npz`` (displacements and element
@@ -7,10 +7,16 @@ fields, for the reduced model), ``fields.pvd`` + ``fields/*.vtu`` (ParaView) and
 temporary name and renamed when complete, so an interrupted run leaves nothing half-written.
 ``lines.csv``, ``snapshots.npz`` and the VTU series are optional (``outputs``): a study that
 only scores the claims needs the time series and the lines.
+
+A contraction with a length history (:mod:`fullfe.muscle.lengths`) is written to
+``<out>/fe/<profile>+<length>/`` with the same files plus ``length.csv``: t, dL, the
+complex's length and velocity, and the fibre stretch rate at each RoI. An isometric one is
+written exactly as before.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import time
@@ -37,6 +43,7 @@ from fullfe.base.staging import staging_folder
 from fullfe.fem.assembly import quad_geometry
 from fullfe.fem.quasistatic import solve_quasistatic
 from fullfe.muscle.history import QUANTITIES, ROI_NAMES, History, roi_column
+from fullfe.muscle.lengths import LengthHistory, reference_length
 from fullfe.muscle.model import MuscleModel
 from fullfe.muscle.outputs import build_sampler, element_means, point_quantities
 from fullfe.muscle.profiles import Profile
@@ -69,8 +76,9 @@ class Recorder:
     vectorised pass instead of a hundred small ones, with the same values to the last bit
     (the same element-wise arithmetic and reductions)."""
 
-    def __init__(self, model: MuscleModel, profile: Profile):
-        self.model, self.profile = model, profile
+    def __init__(self, model: MuscleModel, profile: Profile,
+                 length: LengthHistory | None = None):
+        self.model, self.profile, self.length = model, profile, length
         self.groups = model.problem.groups()
         self.belly = next(i for i, g in enumerate(self.groups) if "belly" in g.name)
         self.sampler = build_sampler(model.mesh, model.geometry, self.groups[self.belly].elements,
@@ -148,6 +156,22 @@ class Recorder:
         self.force = force
         return force
 
+    def length_columns(self) -> tuple[list[str], list[np.ndarray]]:
+        """``length.csv``'s header and columns: t, dL (cm), the complex's length L (cm) and
+        velocity dL/dt (cm/s, of the history itself), and each RoI's fibre stretch rate
+        (1/s, the backward difference of its stretch; 0 at the first instant)."""
+        t = np.asarray(self.times, dtype=float)
+        dL = np.asarray(self.length(t), dtype=float)
+        L0 = reference_length(self.model.geometry)
+        header = ["t", "dL", "mtc_length", "mtc_velocity"]
+        cols = [t, dL, L0 + dL, np.asarray(self.length.velocity(t), dtype=float)]
+        for r in ROI_NAMES:
+            lam = self.roi[roi_column(r, "stretch")]
+            rate = np.concatenate([[0.0], np.diff(lam) / np.diff(t)])
+            header.append(f"{r}_stretch_rate")
+            cols.append(rate)
+        return header, cols
+
     def history(self) -> History:
         """The recorded outputs (after :meth:`set_forces`)."""
         t = np.asarray(self.times)
@@ -163,8 +187,23 @@ def profile_hash(profile: Profile) -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def length_hash(length: LengthHistory) -> str:
+    """A hash of everything that defines a length history (a CSV's samples included)."""
+    import hashlib
+    import json
+
+    blob = json.dumps(asdict(length), sort_keys=True, default=float).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def run_name(profile: Profile, length: LengthHistory | None = None) -> str:
+    """The folder name of a contraction: the profile's, with ``+<length>`` when it is not
+    isometric."""
+    return profile.name if length is None or length.isometric else f"{profile.name}+{length.name}"
+
+
 def is_complete(folder: Path, config_hash: str, profile: Profile | None = None,
-                outputs=None) -> bool:
+                outputs=None, length: LengthHistory | None = None) -> bool:
     """Whether ``folder`` holds a finished run of this configuration (and of this profile:
     a CSV edited under the same name is run again) with at least the optional ``outputs``
     (None: do not check; a folder from before ``outputs`` were recorded has all of them)."""
@@ -174,13 +213,18 @@ def is_complete(folder: Path, config_hash: str, profile: Profile | None = None,
     if outputs is not None and not set(check_outputs(outputs)) <= set(
             meta.get("outputs", OPTIONAL_OUTPUTS)):
         return False
+    if length is not None and not length.isometric \
+            and meta.get("length_hash") != length_hash(length):
+        return False
     return profile is None or meta.get("profile_hash") == profile_hash(profile)
 
 
 def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
-                progress=None, recorder: dict | None = None, outputs=None) -> dict:
-    """Run ``profile`` on ``model``; write ``out/fe/<profile.name>/`` if ``out`` is given,
-    with the optional files ``outputs`` (:data:`OPTIONAL_OUTPUTS`; None: all).
+                progress=None, recorder: dict | None = None, outputs=None,
+                length: LengthHistory | None = None) -> dict:
+    """Run ``profile`` on ``model`` (with the top end moved through ``length``; None:
+    isometric); write ``out/fe/<run_name>/`` (:func:`run_name`) if ``out`` is given, with the
+    optional files ``outputs`` (:data:`OPTIONAL_OUTPUTS`; None: all).
 
     Returns the run's summary (what ``meta.json`` holds); a dict passed as ``recorder``
     receives the in-memory outputs (``recorder``: the :class:`Recorder`, ``history``: the
@@ -193,7 +237,9 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
     if abs(profile.duration - T) > 1e-12 * T:
         raise ValueError(f"profile '{profile.name}' is defined over {profile.duration} s but the "
                          f"model runs over {T} s: get it with get_profile(spec, duration={T})")
-    rec = Recorder(model, profile)
+    problem = model.problem_for(length)  # checks the length history
+    moving = length is not None and not length.isometric
+    rec = Recorder(model, profile, length if moving else None)
 
     def callback(k, t, u, states, fields, info):
         rec(k, t, u, states, fields, info)
@@ -201,16 +247,28 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
             progress(k, times.size - 1)
 
     t0 = time.perf_counter()
-    sol = solve_quasistatic(model.problem, times, activation=profile, options=model.options,
+    sol = solve_quasistatic(problem, times, activation=profile, options=model.options,
                             callback=callback)
     wall = time.perf_counter() - t0
     force = rec.set_forces(sol.reactions)
     summary = _summary(model, profile, times, force, rec, wall)
+    if moving:
+        summary["length"] = {k: v for k, v in asdict(length).items()
+                             if k not in ("times", "values")}
+        summary["length_hash"] = length_hash(length)
+        if np.any(force < 0.0):  # the model carries compression; a real tendon goes slack
+            t_c = float(times[np.argmax(force < 0.0)])
+            summary["compression_from_t"] = t_c
+            logging.getLogger(__name__).warning(
+                f"warning: {run_name(profile, length)}: the complex is in compression (force "
+                f"< 0) from t = {t_c:.3g} s; a real tendon would go slack there, which this "
+                f"model leaves out (fullfe/MODEL.md)")
     if recorder is not None:
         recorder.update(recorder=rec, history=rec.history(), solution=sol)
     if out is not None:
         summary["outputs"] = list(outputs)
-        write_profile(profile_folder(out, profile.name), model, rec, times, summary, outputs)
+        write_profile(profile_folder(out, run_name(profile, length)), model, rec, times,
+                      summary, outputs)
     return summary
 
 
@@ -260,6 +318,8 @@ def _write_files(stage: Path, model, rec: Recorder, times, summary: dict,
                  outputs: tuple[str, ...]) -> None:
     history = rec.history()
     history.to_csv(stage / "timeseries.csv")
+    if rec.length is not None:
+        write_columns(stage / "length.csv", *rec.length_columns())
     if "lines" in outputs:
         write_columns(stage / "lines.csv", LINE_COLUMNS, rec.line_columns())
     fields = rec.fields

@@ -35,16 +35,18 @@ SUMMARY_COLUMNS = ["profile", "peak_force", "force_t1", "t95", "newton_iteration
                    "max_substeps_per_step", "wall_s", "config_hash", "version"]
 
 
-def pending(profiles: list[Profile], cfg: dict, out: Path, outputs=None
+def pending(profiles: list[Profile], cfg: dict, out: Path, outputs=None, length=None
             ) -> tuple[list[Profile], list[str]]:
-    """Split into (to run, already complete with this configuration and these outputs)."""
-    from fullfe.runs.run import is_complete
+    """Split into (to run, already complete with this configuration, these outputs and this
+    length history)."""
+    from fullfe.runs.run import is_complete, run_name
 
     h = config_hash(cfg)
     todo, done = [], []
     for p in profiles:
-        complete = is_complete(profile_folder(out, p.name), h, p, outputs)
-        (done.append(p.name) if complete else todo.append(p))
+        name = run_name(p, length)
+        complete = is_complete(profile_folder(out, name), h, p, outputs, length)
+        (done.append(name) if complete else todo.append(p))
     return todo, done
 
 
@@ -57,28 +59,31 @@ def default_jobs() -> int:
 
 
 def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = None,
-              scheduler: str | None = None, outputs=None) -> list[dict]:
+              scheduler: str | None = None, outputs=None, length=None) -> list[dict]:
     """Run the profiles not yet complete; returns the failures (empty when all succeeded).
 
     ``scheduler``: None runs on ``jobs`` local processes; ``'local'`` on a Dask
     ``LocalCluster`` of ``jobs`` workers; an address (``tcp://host:8786``) on that Dask
     cluster. ``outputs``: the optional files (:data:`fullfe.runs.run.OPTIONAL_OUTPUTS`; None: all).
+    ``length``: the top end's length history for every profile
+    (:class:`~fullfe.muscle.lengths.LengthHistory`; None: isometric), checked here too.
     The configuration is checked (the model built once) before any profile starts: a bad
     value is one clear error, not one failure per profile."""
     from fullfe.muscle.model import build_model
     from fullfe.runs.run import check_outputs
 
     model = build_model(cfg)
+    model.problem_for(length)  # a bad length history: one clear error before any run
     outputs = check_outputs(outputs)  # None: all, and a folder with fewer is not complete
     out = Path(out)
     remove_stale_staging(fe_folder(out))  # this host's staging folders of a killed run
-    todo, done = pending(profiles, cfg, out, outputs)
+    todo, done = pending(profiles, cfg, out, outputs, length)
     if done:
         log.info(f"skipping {len(done)} complete profile(s) with config {config_hash(cfg)}: "
                  f"{', '.join(done)}")
     check_free_space(out, len(todo) * profile_bytes(model, outputs))
     failures = []
-    tasks = [Task(cfg, p, str(out), outputs) for p in todo]
+    tasks = [Task(cfg, p, str(out), outputs, length) for p in todo]
     with Progress(len(todo), "FE sweep", unit="profile") as bar:
         for _, res in run_tasks(tasks, jobs, scheduler, f"-> {out / 'fe'}"):
             failures += [res] if "failed" in res else []

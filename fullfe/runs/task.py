@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from fullfe.base.config import config_hash
+from fullfe.muscle.lengths import LengthHistory
 from fullfe.muscle.profiles import Profile
 
 _MODEL: dict[str, Any] = {}
@@ -28,21 +29,22 @@ def _model(cfg):
 
 class Task(NamedTuple):
     """One profile of one configuration, written under ``out`` (``outputs``: the optional
-    files, None: all)."""
+    files, None: all; ``length``: the top end's length history, None: isometric)."""
 
     cfg: dict
     profile: Profile
     out: str
     outputs: tuple[str, ...] | None = None
+    length: LengthHistory | None = None
 
 
-def run_one(cfg: dict, profile: Profile, out: str, outputs=None) -> dict:
+def run_one(cfg: dict, profile: Profile, out: str, outputs=None, length=None) -> dict:
     """Worker: run one profile and write its folder. Returns its summary, or a failure."""
     from fullfe.fem.quasistatic import StepFailure
     from fullfe.runs.run import run_profile
 
     try:
-        return run_profile(_model(cfg), profile, out=Path(out), outputs=outputs)
+        return run_profile(_model(cfg), profile, out=Path(out), outputs=outputs, length=length)
     except StepFailure as err:
         return {"profile": {"name": profile.name}, "failed": str(err), "t": err.t,
                 "residuals": err.residuals}
