@@ -89,7 +89,7 @@ class QuasiStatic:
         self.opts = options or NewtonOptions()
         self.asm = problem.assembler()
         self.free = ~problem.constrained()
-        self.velocity = np.zeros(self.asm.ndof)  # of the free dofs at the last step, for the guess
+        self.velocity = np.zeros(self.asm.ndof)  # of every dof at the last step, for the guess
         self.rates: list[np.ndarray] = []  # the last (up to 3) velocities, steps of one length
         self.act_rates: list[float] = []  # the activation's rates over the same steps
         self.last_a = 0.0  # the activation at the last converged state
@@ -174,7 +174,7 @@ class QuasiStatic:
                 continue
             a1 = self._a(t + dt)
             states, fields = self.asm.update_states(res.u, states, dt, a1)
-            v = np.where(self.free, (res.u - u) / dt, 0.0)
+            v = (res.u - u) / dt  # every dof: a moving support is extrapolated too
             keep = _same(dt, self.last_dt)
             self.rates = (self.rates[-2:] if keep else []) + [v]
             self.act_rates = (self.act_rates[-2:] if keep else []) + [(a1 - self.last_a) / dt]
