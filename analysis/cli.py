@@ -116,6 +116,22 @@ def _study_infer(args) -> int:
     return 0
 
 
+def _study_nonisometric(args) -> int:
+    from analysis.report.nonisometric import summary_lines
+    from analysis.studies.nonisometric import run_nonisometric
+
+    study = run_nonisometric(args.out, _config(args), jobs=args.jobs, scheduler=args.scheduler,
+                             figure=not args.no_figures, outputs=_outputs(args.outputs) or ())
+    print(f"study nonisometric: {study.wall_s:.0f} s; {study.folder}/claims.csv, "
+          f"correlations.csv" + ("" if args.no_figures else ", fig_nonisometric.png"))
+    print("\n".join(summary_lines(study.folder)))
+    if study.failures:
+        print(f"pennate study: {len(study.failures)} run(s) failed: " + ", ".join(
+            f["profile"]["name"] for f in study.failures), file=sys.stderr)
+        return 1
+    return 0
+
+
 def _config(args):
     from fullfe.base.config import load_config
 
@@ -425,6 +441,16 @@ def _study_parser(sub) -> None:
     i.add_argument("--jobs", type=int, default=None,
                    help="processes (default: the CPUs this process may use)")
     i.set_defaults(func=_study_infer)
+    n = ssub.add_parser("nonisometric", help="claims 3-5 under shortening, lengthening and "
+                                             "work-loop contractions -> OUT/nonisometric/")
+    n.add_argument("--out", default="out", help="output folder (default: out)")
+    n.add_argument("--config", default=None, help="a TOML file overriding the default model")
+    n.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
+    n.add_argument("--jobs", type=int, default=None,
+                   help="processes (default: the CPUs this process may use)")
+    n.add_argument("--no-figures", action="store_true", help="skip the figure")
+    _cluster_options(n, "none")
+    n.set_defaults(func=_study_nonisometric)
 
 
 def setup_logging() -> None:

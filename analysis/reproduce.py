@@ -95,12 +95,14 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     rom = rom_report(out, results, fe_hash, dest, figures=figures)
     from analysis.report.infer import infer_section  # OUT/infer_study/, when that study ran here
+    from analysis.report.nonisometric import nonisometric_section  # OUT/nonisometric/, likewise
     from analysis.report.study import study_section  # OUT/study/claims.csv, when a study ran here
 
     inferred = out / "infer_study"
     infer = infer_section(inferred, dest) if (inferred / "summary.csv").is_file() else None
     md = build_markdown(cfg, metas, json.loads((dest / "claims.json").read_text()), corr,
-                        paths, rom, study_section(out, dest), infer)
+                        paths, rom, study_section(out, dest), infer,
+                        nonisometric_section(out, dest))
     return write_report(dest, md)[1]
 
 

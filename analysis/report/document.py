@@ -303,12 +303,15 @@ def _parameter_appendix(cfg: dict) -> list[str]:
 def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
                    corr: list[CorrelationRow], figures: list[Path],
                    rom: RomReport | None = None, study: list[str] | None = None,
-                   infer: list[str] | None = None) -> str:
+                   infer: list[str] | None = None,
+                   nonisometric: list[str] | None = None) -> str:
     """The report's Markdown: a one-screen summary, then the runs, the findings, the
     correlations, the reduced model (``rom``: None when none was trained), the robustness
     study (``study``: its lines, :func:`analysis.report.study.study_section`; None when there
     is none), the force-inference study (``infer``: :func:`analysis.report.infer.infer_section`;
-    None when there is none) and, in an appendix, every parameter."""
+    None when there is none), the contractions beyond isometric (``nonisometric``:
+    :func:`analysis.report.nonisometric.nonisometric_section`; None without that study) and,
+    in an appendix, every parameter."""
     md = [f"# pennate report (version {__version__}, configuration {config_hash(cfg)})", "",
           *_summary_rows(claims, rom, figures), "## 1. The runs", "", *_runs_rows(summary),
           "## 2. The paper's findings, tested on these results", ""]
@@ -331,6 +334,8 @@ def build_markdown(cfg: dict, summary: list[dict], claims: list[dict],
         md += ["## 5. Robustness of the findings to the [choice]s", "", *study]
     if infer is not None:
         md += ["## 6. Force from what can be measured", "", *infer]
+    if nonisometric is not None:
+        md += ["## 7. Beyond isometric: shortening, lengthening, work loops", "", *nonisometric]
     return "\n".join([*md, *_parameter_appendix(cfg)])
 
 

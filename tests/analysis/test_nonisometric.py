@@ -1,0 +1,40 @@
+"""`pennate study nonisometric`: claims 3-5 under contractions that shorten, lengthen and
+cycle, scored as the main job scores the isometric ones; resumable; its report section."""
+
+import csv
+import json
+
+from analysis.report.document import build_markdown
+from analysis.report.nonisometric import nonisometric_section, summary_lines
+from analysis.studies.nonisometric import CONTRACTIONS, run_nonisometric
+from tests.helpers import coarse_config
+
+
+def test_the_study_scores_every_contraction_and_resumes(tmp_path):
+    cfg = coarse_config(steps=6)
+    study = run_nonisometric(tmp_path, cfg, jobs=1, levels=(0.3, 1.0))
+    assert not study.failures
+    rows = list(csv.DictReader(open(study.folder / "claims.csv")))
+    assert [(r["contraction"], r["claim"]) for r in rows] == [
+        (c, n) for c in CONTRACTIONS for n in ("3", "4", "5")]
+    by = {(r["contraction"], r["claim"]): r for r in rows}
+    # isometric: the paper's claim 4, r_s(force, strain) = +1 everywhere
+    assert by[("isometric", "4")]["verdict"] == "holds"
+    assert json.loads(by[("isometric", "4")]["values"])["min_rs"] >= 0.95
+    # once the complex shortens under load, force and strain no longer rise together
+    assert json.loads(by[("shortening", "4")]["values"])["min_rs"] < 0.95
+    corr = list(csv.DictReader(open(study.folder / "correlations.csv")))
+    assert {r["contraction"] for r in corr} == set(CONTRACTIONS)
+    assert len(corr) == len(CONTRACTIONS) * 6 * 5 * 4  # profiles x RoIs x pairs
+    assert (study.folder / "fig_nonisometric.png").stat().st_size > 10_000
+    run = next((study.folder / "fe").glob("NL10_A1.0+sine_*"))
+    assert (run / "length.csv").is_file()
+    stamp = (run / "meta.json").stat().st_mtime_ns
+    again = run_nonisometric(tmp_path, cfg, jobs=1, levels=(0.3, 1.0), figure=False)
+    assert (run / "meta.json").stat().st_mtime_ns == stamp and not again.failures
+    assert len(summary_lines(study.folder)) == len(CONTRACTIONS)
+    md = nonisometric_section(tmp_path, tmp_path / "report")
+    assert any(line.startswith("| shortening | ") for line in md)
+    assert (tmp_path / "report" / "fig_nonisometric.png").is_file()
+    text = build_markdown(cfg, [], [], [], [], nonisometric=md)
+    assert "## 7. Beyond isometric" in text
