@@ -176,12 +176,22 @@ def _rom_train(args) -> int:
 def _query(args) -> int:
     from pathlib import Path
 
+    from fullfe.muscle.lengths import get_length
     from fullfe.muscle.model import build_model
-    from rom.query import query
+    from rom.query import ISOMETRIC_ONLY, query, query_length
 
     spec = args.csv or args.profile
     if not spec:
         raise ValueError("give --profile SPEC or --csv FILE")
+    if not get_length(args.length).isometric:  # a bad spec: a clear error (status 2) first
+        if args.no_fallback:
+            print(f"pennate query: no reduced answer, UNTRUSTED: {ISOMETRIC_ONLY} (drop "
+                  f"--no-fallback to have it answer)", file=sys.stderr)
+            return 1
+        res = query_length(build_model(_config(args)), spec, args.length, Path(args.out),
+                           plot=args.plot)
+        print("\n".join(res.lines()))
+        return 0
     rom_file = Path(args.rom) if args.rom else layout.rom_file(args.out)
     if not rom_file.is_file():
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate rom train --from "
@@ -195,7 +205,7 @@ def _query(args) -> int:
 def _query_resident(args) -> int | None:
     """``pennate query`` answered by a resident process (``pennate serve``) when one serves
     its model; ``None`` when none does (or ``--local``). Imports nothing heavy."""
-    if args.local:
+    if args.local or args.length is not None:  # a length history: the FE, in this process
         return None
     from analysis.serve import query_via_resident
 
@@ -285,7 +295,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--length", default=None,
                    help="the top tendon end's length history (default: isometric): "
                         "ramp:v=-2 (cm/s, from t/T = 0.5) | ramphold:dL=0.5 (cm) | "
-                        "sine:amp=0.3,f=2 (a work loop) | a CSV file of t,dL (cm, + lengthening)")
+                        "sine:amp=0.3,f=2 (a work loop) | isotonic:load=0.5 (N, afterloaded) | "
+                        "a CSV file of t,dL (cm, + lengthening)")
     f.add_argument("--config", default=None, help="a TOML file overriding the default model")
     f.add_argument("--out", default="out", help="output folder (default: out)")
     f.add_argument("--steps", type=int, default=None, help="time steps (default: config, 100)")
@@ -327,6 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
     src = q.add_mutually_exclusive_group()
     src.add_argument("--profile", default=None, help="a Table-4 name or a spec")
     src.add_argument("--csv", default=None, help="a CSV file of t,a")
+    q.add_argument("--length", default=None,
+                   help="the top tendon end's length history (pennate fe --help); the reduced "
+                        "model answers isometric contractions only, so the FE answers this")
     q.add_argument("--rom", default=None, help="reduced model file (default: OUT/rom/rom.npz)")
     q.add_argument("--out", default="out", help="output folder (default: out)")
     q.add_argument("--config", default=None, help="the configuration the ROM was trained on")

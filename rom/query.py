@@ -32,7 +32,7 @@ class QueryResult:
     its output folder and (with ``verify``) the errors against the FE."""
 
     profile: Profile
-    solution: ReducedSolution
+    solution: ReducedSolution | None  # None: no reduced answer (a length history)
     history: History
     source: str
     folder: Path
@@ -41,13 +41,16 @@ class QueryResult:
     @property
     def trusted(self) -> bool:
         """The answer can be trusted: the FE's, or a reduced one its estimate trusts."""
-        est = self.solution.estimate
+        est = None if self.solution is None else self.solution.estimate
         return self.source == "fe" or (est is not None and est.trusted)
 
     def lines(self) -> list[str]:
         """The answer in a few lines (what the CLI prints to stdout)."""
-        h, est = self.history, self.solution.estimate
-        where = ("the FE (the reduced answer was not trusted)" if self.source == "fe" else
+        h = self.history
+        est = None if self.solution is None else self.solution.estimate
+        where = ("the FE (the reduced model answers isometric contractions only)"
+                 if self.solution is None else
+                 "the FE (the reduced answer was not trusted)" if self.source == "fe" else
                  "the reduced model" + ("" if self.trusted else ", UNTRUSTED"))
         out = [f"{self.profile.name}: peak force {np.max(h.force):.4g} N, at t = "
                f"{h.times[-1]:g} s {h.force[-1]:.4g} N  (from {where})"]
@@ -117,6 +120,40 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
     if verify:
         errors = verify_against_fe(fom, profile, sol, fe)
     return QueryResult(profile, sol, history, source, folder, errors)
+
+
+ISOMETRIC_ONLY = ("the reduced model is trained on isometric contractions only: a length "
+                  "history needs the FE")
+
+
+def query_length(fom: MuscleModel, spec: str, length: str, out: Path,
+                 plot: bool = False) -> QueryResult:
+    """A query with a length history (:mod:`fullfe.muscle.lengths`): the reduced model has no
+    answer for one (:data:`ISOMETRIC_ONLY`), so the FE answers, and ``OUT/query/<profile>+
+    <length>/`` gets its ``timeseries.csv``, ``length.csv`` and ``meta.json`` (``source``:
+    ``'fe'``, and why)."""
+    from fullfe.base.io import write_columns
+    from fullfe.muscle.lengths import get_length
+    from fullfe.runs.run import Recorder, run_name, run_profile
+
+    T = float(fom.cfg["time"]["duration"])
+    profile = get_profile(spec, duration=T)
+    moved = get_length(length, duration=T)
+    log.warning(f"warning: {ISOMETRIC_ONLY}; running the FE")
+    rec: dict = {}
+    run_profile(fom, profile, recorder=rec, length=moved)
+    recorder: Recorder = rec["recorder"]
+    folder = Path(out) / "query" / run_name(profile, moved)
+    rec["history"].to_csv(folder / "timeseries.csv")
+    if recorder.length is not None:
+        write_columns(folder / "length.csv", *recorder.length_columns())
+    write_json(folder / "meta.json", {
+        "profile": {"name": profile.name, "family": profile.family, "A0": profile.A0},
+        "length": moved.spec, "source": "fe", "why": ISOMETRIC_ONLY})
+    log.info(f"wrote {folder / 'timeseries.csv'} (from the fe)")
+    if plot:
+        log.info(f"wrote {plot_history(rec['history'], folder.name, folder / 'query.png', 'fe')}")
+    return QueryResult(profile, None, rec["history"], "fe", folder)
 
 
 def query_meta(profile: Profile, sol: ReducedSolution, source: str, modes: int) -> dict:

@@ -188,7 +188,7 @@ class QuasiStatic:
 
 
 def solve_quasistatic(problem: Problem, times, activation=None, options=None,
-                      callback: Callable | None = None) -> Solution:
+                      callback: Callable | None = None, stepper=QuasiStatic) -> Solution:
     """Solve ``problem`` through ``times``; the first is the initial instant (equilibrium with
     no history and zero fibre rate).
 
@@ -197,7 +197,7 @@ def solve_quasistatic(problem: Problem, times, activation=None, options=None,
     F-bar (ne, q, 2, 2), PK2 and volumetric PK2 in Voigt order (ne, q, 6)).
     """
     times = _check_times(times)
-    qs = QuasiStatic(problem, activation, options)
+    qs = stepper(problem, activation, options)
     u, states, f = qs.start(times[0])
     fixed = ~qs.free
     react = lambda f, t: np.where(fixed, f - problem.external_force(t), 0.0)  # noqa: E731

@@ -17,9 +17,14 @@ spec            parameters (defaults)               history
                                                     ``ramp``, then held
 ``sine``        amp, f (1)                          :math:`amp\,\sin 2\pi f\bar t`: ``f``
                                                     cycles over T (a work loop)
+``isotonic``    load (N)                            afterloaded: on its stop (ΔL = 0) until
+                                                    the force reaches ``load``, then moving
+                                                    so that it stays there
+                                                    (:mod:`fullfe.muscle.isotonic`)
 a ``.csv``      columns ``t,dL`` (a header row)     linear interpolation; dL(0) = 0
 ==============  ==================================  =========================================
 
+An isotonic history's ΔL is found by the solve (:mod:`fullfe.muscle.isotonic`), not given.
 How far the complex may be moved is a [choice] of the configuration (``[length]
 max_change``, a fraction of its reference length); :func:`check_length` holds a history to it.
 """
@@ -41,6 +46,7 @@ LENGTH_FAMILIES: dict[str, dict[str, Param]] = {
     "ramphold": {"dL": Param(None, -5.0, 5.0), "onset": Param(0.2, 0.0, 0.95),
                  "ramp": Param(0.3, 0.02, 1.0)},
     "sine": {"amp": Param(None, -5.0, 5.0), "f": Param(1.0, 0.25, 20.0)},
+    "isotonic": {"load": Param(None, 1e-3, 100.0)},
 }
 """Family -> parameter -> :class:`~fullfe.muscle.families.Param` (v in cm/s, dL and amp in
 cm, onset and ramp fractions of T, f cycles over T)."""
@@ -67,8 +73,16 @@ class LengthHistory:
     def isometric(self) -> bool:
         return self.family == "isometric"
 
+    @property
+    def isotonic(self) -> bool:
+        """Its ΔL is found by the solve (a load), not given."""
+        return self.family == "isotonic"
+
     def __call__(self, t):
         """:math:`\\Delta L` (cm) at times ``t`` (s), clamped to [0, T]."""
+        if self.isotonic:
+            raise ValueError(f"'{self.name}': an isotonic contraction's length is found by the "
+                             f"solve (length.csv), not given")
         tt = np.asarray(t, dtype=float)
         s = np.clip(tt, 0.0, self.duration) / self.duration
         p = dict(self.params)
@@ -197,6 +211,12 @@ def get_length(spec: str | None, duration: float = 1.0) -> LengthHistory:
     return LengthHistory(name, family, tuple(p.items()), duration)
 
 
+def max_change(geometry, cfg: dict) -> float:
+    """The largest |ΔL| (cm) a history may ask: ``[length] max_change`` of the reference
+    length."""
+    return float(cfg.get("length", {}).get("max_change", 0.1)) * reference_length(geometry)
+
+
 def reference_length(geometry) -> float:
     """The complex's reference length (cm): from the bottom support to the top grip."""
     return float(geometry.h + geometry.aponeurosis_length + 2.0 * geometry.tendon_length)
@@ -209,6 +229,8 @@ def check_length(length: LengthHistory, geometry, cfg: dict) -> LengthHistory:
     if abs(length.duration - T) > 1e-12 * T:
         raise ValueError(f"length history '{length.name}' is defined over {length.duration} s "
                          f"but the model runs over {T} s")
+    if length.isotonic:  # its length is found by the solve, which holds it to the limit
+        return length
     frac = float(cfg.get("length", {}).get("max_change", 0.1))
     L0 = reference_length(geometry)
     lo, hi = length.extremes()

@@ -13,7 +13,7 @@ from fullfe.fem.newton import NewtonOptions
 from fullfe.fem.problem import Problem, Support
 from fullfe.materials import muscle_from_config, tendon_from_config
 from fullfe.muscle.geometry import Geometry, build_mesh, geometry_from_config
-from fullfe.muscle.lengths import LengthHistory, check_length
+from fullfe.muscle.lengths import LengthHistory, check_length, max_change
 from fullfe.muscle.outputs import Sites, sites_from_config
 
 
@@ -47,8 +47,27 @@ class MuscleModel:
         if length is None or length.isometric:
             return self.problem
         check_length(length, self.geometry, self.cfg)
+        if length.isotonic:
+            raise ValueError("an isotonic contraction's problem is built with its stepper: "
+                             "isotonic_stepper()")
         grip = Support("top", value=lambda t, X: (0.0, length(t)))
         return replace(self.problem, supports=[Support("bottom"), grip])
+
+    def isotonic_stepper(self, length: LengthHistory):
+        """``(problem, stepper)`` of an isotonic contraction: the grip's length is a cell that
+        the stepper (:class:`~fullfe.muscle.isotonic.IsotonicStepper`) solves for; pass both
+        to :func:`~fullfe.fem.quasistatic.solve_quasistatic`."""
+        from functools import partial
+
+        from fullfe.muscle.isotonic import IsotonicStepper
+
+        cell = [0.0]
+        grip = Support("top", value=lambda t, X: (0.0, cell[0]))
+        problem = replace(self.problem, supports=[Support("bottom"), grip])
+        top = 2 * int(problem.boundary_nodes("top")[0]) + 1
+        return problem, partial(IsotonicStepper, cell=cell, load=dict(length.params)["load"],
+                                force_dofs=self.force_dofs(), top_dof=top,
+                                limit=max_change(self.geometry, self.cfg))
 
     def times(self, steps: int | None = None) -> np.ndarray:
         """The uniform time grid 0..T with ``steps`` steps (default from the configuration)."""

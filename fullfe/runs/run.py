@@ -41,7 +41,7 @@ from fullfe.base.io import (
 from fullfe.base.layout import profile_folder
 from fullfe.base.staging import staging_folder
 from fullfe.fem.assembly import quad_geometry
-from fullfe.fem.quasistatic import solve_quasistatic
+from fullfe.fem.quasistatic import QuasiStatic, solve_quasistatic
 from fullfe.muscle.history import QUANTITIES, ROI_NAMES, History, roi_column
 from fullfe.muscle.lengths import LengthHistory, reference_length
 from fullfe.muscle.model import MuscleModel
@@ -87,6 +87,7 @@ class Recorder:
         self.N = model.geometry.fibre_direction()
         self.bottom = model.force_dofs()
         self.top = 2 * model.problem.boundary_nodes("top") + 1
+        self.top_node = int(model.problem.boundary_nodes("top")[0])
         self.times, self.u, self.info, self._raw = [], [], [], []
         self._sampled: tuple[int, dict] | None = None
         self.equilibrium, self.force = 0.0, None
@@ -158,13 +159,18 @@ class Recorder:
 
     def length_columns(self) -> tuple[list[str], list[np.ndarray]]:
         """``length.csv``'s header and columns: t, dL (cm), the complex's length L (cm) and
-        velocity dL/dt (cm/s, of the history itself), and each RoI's fibre stretch rate
-        (1/s, the backward difference of its stretch; 0 at the first instant)."""
+        velocity dL/dt (cm/s: the history's own; an isotonic one's backward difference), and
+        each RoI's fibre stretch rate (1/s, the backward difference of its stretch; 0 at the
+        first instant). dL is the grip's displacement as solved."""
         t = np.asarray(self.times, dtype=float)
-        dL = np.asarray(self.length(t), dtype=float)
+        dL = np.array([u[self.top_node, 1] for u in self.u])  # the grip, as solved
         L0 = reference_length(self.model.geometry)
         header = ["t", "dL", "mtc_length", "mtc_velocity"]
-        cols = [t, dL, L0 + dL, np.asarray(self.length.velocity(t), dtype=float)]
+        if self.length.isotonic:  # found by the solve: its backward difference
+            v = np.concatenate([[0.0], np.diff(dL) / np.diff(t)])
+        else:
+            v = np.asarray(self.length.velocity(t), dtype=float)
+        cols = [t, dL, L0 + dL, v]
         for r in ROI_NAMES:
             lam = self.roi[roi_column(r, "stretch")]
             rate = np.concatenate([[0.0], np.diff(lam) / np.diff(t)])
@@ -237,8 +243,12 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
     if abs(profile.duration - T) > 1e-12 * T:
         raise ValueError(f"profile '{profile.name}' is defined over {profile.duration} s but the "
                          f"model runs over {T} s: get it with get_profile(spec, duration={T})")
-    problem = model.problem_for(length)  # checks the length history
     moving = length is not None and not length.isometric
+    stepper = QuasiStatic
+    if moving and length.isotonic:
+        problem, stepper = model.isotonic_stepper(length)
+    else:
+        problem = model.problem_for(length)  # checks the length history
     rec = Recorder(model, profile, length if moving else None)
 
     def callback(k, t, u, states, fields, info):
@@ -248,7 +258,7 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
 
     t0 = time.perf_counter()
     sol = solve_quasistatic(problem, times, activation=profile, options=model.options,
-                            callback=callback)
+                            callback=callback, stepper=stepper)
     wall = time.perf_counter() - t0
     force = rec.set_forces(sol.reactions)
     summary = _summary(model, profile, times, force, rec, wall)

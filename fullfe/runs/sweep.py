@@ -69,11 +69,13 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
     (:class:`~fullfe.muscle.lengths.LengthHistory`; None: isometric), checked here too.
     The configuration is checked (the model built once) before any profile starts: a bad
     value is one clear error, not one failure per profile."""
+    from fullfe.muscle.lengths import check_length
     from fullfe.muscle.model import build_model
     from fullfe.runs.run import check_outputs
 
     model = build_model(cfg)
-    model.problem_for(length)  # a bad length history: one clear error before any run
+    if length is not None:  # a bad length history: one clear error before any run
+        check_length(length, model.geometry, cfg)
     outputs = check_outputs(outputs)  # None: all, and a folder with fewer is not complete
     out = Path(out)
     remove_stale_staging(fe_folder(out))  # this host's staging folders of a killed run

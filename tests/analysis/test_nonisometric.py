@@ -38,3 +38,26 @@ def test_the_study_scores_every_contraction_and_resumes(tmp_path):
     assert (tmp_path / "report" / "fig_nonisometric.png").is_file()
     text = build_markdown(cfg, [], [], [], [], nonisometric=md)
     assert "## 7. Beyond isometric" in text
+
+
+def test_a_query_with_a_length_history_is_answered_by_the_fe(tmp_path, capsys):
+    """The reduced model answers isometric contractions only: `pennate query --length` says
+    so and the FE answers (source fe, length.csv); with --no-fallback there is no answer,
+    status 1, UNTRUSTED, nothing written; a bad length history is status 2."""
+    from analysis.cli import main
+    from tests.helpers import COARSE_MESH
+
+    cfg = tmp_path / "coarse.toml"
+    cfg.write_text("[mesh]\n" + "".join(f"{k} = {v}\n" for k, v in COARSE_MESH.items())
+                   + "[time]\nsteps = 6\n")
+    common = ["query", "--profile", "L_A0.5", "--config", str(cfg), "--out", str(tmp_path)]
+    assert main([*common, "--length", "ramp:v=0.5", "--no-fallback"]) == 1
+    assert "UNTRUSTED" in capsys.readouterr().err and not (tmp_path / "query").exists()
+    assert main([*common, "--length", "ramp:v=0.5"]) == 0
+    out = capsys.readouterr()
+    assert "from the FE (the reduced model answers isometric contractions only)" in out.out
+    folder = tmp_path / "query" / "L_A0.5+ramp_v0.5_onset0.5"
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["source"] == "fe" and meta["length"] == "ramp:v=0.5,onset=0.5"
+    assert (folder / "length.csv").is_file() and (folder / "timeseries.csv").is_file()
+    assert main([*common, "--length", "ramp:v=500"]) == 2

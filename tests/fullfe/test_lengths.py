@@ -168,3 +168,31 @@ def test_pennate_fe_with_a_length_history_writes_its_own_folder(tmp_path):
     assert not (out / "fe" / "L_A0.5").exists()
     assert main(["fe", "--profiles", "L_A0.5", "--config", str(cfg), "--out", str(out),
                  "--length", "sine:amp=3"]) == 2
+
+
+def test_an_afterloaded_isotonic_contraction_holds_the_force_at_the_load(coarse):
+    """On its stop until the force reaches the load, then shortening with the force equal to
+    the load; back on the stop as the activation falls; identical to the isometric run while
+    it has not lifted, and throughout for a load above the isometric peak; a load the
+    complex cannot hold within [length] max_change is a clear failure."""
+    from fullfe.fem.quasistatic import StepFailure
+    from fullfe.muscle.isotonic import FORCE_RTOL
+
+    prof = get_profile("rhr:A0=1,ramp=0.3,hold=0.4,release=0.2")
+    iso = _force(coarse, prof, "isometric").force
+    rec = {}
+    run_profile(coarse, prof, recorder=rec, length=get_length("isotonic:load=0.5"))
+    force = rec["history"].force
+    dL = np.array([u[rec["recorder"].top_node, 1] for u in rec["recorder"].u])
+    lifted = dL < 0.0
+    first = int(np.argmax(lifted))
+    assert lifted.any() and not lifted[-1] and np.all(dL <= 0.0)
+    assert np.array_equal(force[:first], iso[:first]) and iso[first] > 0.5
+    assert np.allclose(force[lifted], 0.5, rtol=10 * FORCE_RTOL, atol=0.0)
+    assert np.all(force[~lifted][first:] <= 0.5 * (1 + FORCE_RTOL))
+    assert dL.min() < -0.05  # it shortened
+    heavy = _force(coarse, prof, "isotonic:load=2").force
+    assert np.array_equal(heavy, iso)
+    tight = build_model(coarse_config(steps=20, length={"max_change": 0.005}))
+    with pytest.raises(StepFailure, match=r"would shorten the complex by more than 0\.06"):
+        run_profile(tight, prof, length=get_length("isotonic:load=0.5"))
