@@ -127,7 +127,8 @@ def _study_nonisometric(args) -> int:
     print("\n".join(summary_lines(study.folder)))
     if study.failures:
         print(f"pennate study: {len(study.failures)} run(s) failed: " + ", ".join(
-            f["profile"]["name"] for f in study.failures), file=sys.stderr)
+            f"{f['profile']['name']} [{f['contraction']}]" for f in study.failures),
+            file=sys.stderr)
         return 1
     return 0
 
@@ -183,7 +184,8 @@ def _query(args) -> int:
     spec = args.csv or args.profile
     if not spec:
         raise ValueError("give --profile SPEC or --csv FILE")
-    if not get_length(args.length).isometric:  # a bad spec: a clear error (status 2) first
+    duration = float(_config(args)["time"]["duration"])
+    if not get_length(args.length, duration).isometric:  # a bad spec: status 2, first
         if args.no_fallback:
             print(f"pennate query: no reduced answer, UNTRUSTED: {ISOMETRIC_ONLY} (drop "
                   f"--no-fallback to have it answer)", file=sys.stderr)
@@ -205,7 +207,8 @@ def _query(args) -> int:
 def _query_resident(args) -> int | None:
     """``pennate query`` answered by a resident process (``pennate serve``) when one serves
     its model; ``None`` when none does (or ``--local``). Imports nothing heavy."""
-    if args.local or args.length is not None:  # a length history: the FE, in this process
+    moving = args.length is not None and args.length.strip().lower() != "isometric"
+    if args.local or moving:  # a length history: the FE, in this process
         return None
     from analysis.serve import query_via_resident
 

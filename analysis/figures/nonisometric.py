@@ -2,7 +2,8 @@
 paper's and of the muscle-mechanics literature.
 
 (a) Work loops: force against the complex's length for the k = 10 profiles, one per level
-(the loop's area is the net work; counter-clockwise: work done on the muscle).
+(the loop's area is the net work; counter-clockwise, with length on x: net work done by the
+muscle, -∮F dL > 0).
 (b) The force in time at A0 = 1 (k = 10) under each contraction.
 (c) r_s(force, p), the mean over the RoIs A-E, per profile and contraction.
 (d) The smallest r_s(force, strain) over the RoIs and strains, per profile and contraction

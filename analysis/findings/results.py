@@ -156,7 +156,9 @@ def load_result(folder: Path, source: str = "fe", name: str | None = None) -> Re
 
 def load_folder(base: Path, source: str) -> dict[str, Result]:
     """Every profile folder with a ``timeseries.csv`` under ``base`` (none: {}), Table-4
-    profiles first in their order, then the others by name."""
+    profiles first in their order, then the others by name. A contraction with a length
+    history (``<profile>+<length>/``, ``meta.json`` with a ``length``) is not an isometric
+    result of its profile and is left out: it would take the isometric one's name."""
     base = Path(base)
     if not base.is_dir():
         return {}
@@ -165,7 +167,7 @@ def load_folder(base: Path, source: str) -> dict[str, Result]:
     rank = {n: i for i, n in enumerate(PROFILE_NAMES)}
     folders.sort(key=lambda p: (rank.get(p.name, math.inf), p.name))
     results = (load_result(p, source) for p in folders)
-    return {r.name: r for r in results}
+    return {r.name: r for r in results if "length" not in r.meta}
 
 
 def load_all(out: Path, source: str = "fe") -> dict[str, Result]:

@@ -105,9 +105,10 @@ def run_nonisometric(out: Path, cfg: dict, jobs: int | None = None,
     claims, corr, failures, drawn = [], [], [], ({}, {}, {})
     for contraction, spec in CONTRACTIONS.items():
         length = get_length(spec, duration=T)
-        failures += run_sweep(profiles, cfg, folder, jobs, scheduler, outputs=outputs,
-                              length=length)
-        failed = {f["profile"]["name"] for f in failures}
+        these = run_sweep(profiles, cfg, folder, jobs, scheduler, outputs=outputs,
+                          length=length)
+        failures += [{**f, "contraction": contraction} for f in these]
+        failed = {f["profile"]["name"] for f in these}
         results = {p.name: load_result(profile_folder(folder, run_name(p, length)))
                    for p in profiles if p.name not in failed}
         claims += _score(results, contraction)

@@ -36,7 +36,7 @@ class IsotonicStepper(QuasiStatic):
         super().__init__(problem, activation, options)
         self.cell, self.load, self.limit = cell, float(load), float(limit)
         self.force_dofs, self.top_dof = force_dofs, int(top_dof)
-        self.slope: float | None = None  # dF/dΔL (N/cm) of the last lifted step
+        self.slope: float | None = None  # dF/dΔL (N/cm) of the last pair of trials
 
     def _force(self, res: NewtonResult) -> float:
         return -float(np.sum(res.f_int[self.force_dofs]))
@@ -48,37 +48,46 @@ class IsotonicStepper(QuasiStatic):
 
     def _solve(self, u, states, dt, t, extrapolate=False):
         start = float(u[self.top_dof])
+        first = None
         if start >= 0.0:  # on the stop: isometric while the force stays below the load
             res, gap = self._trial(0.0, u, states, dt, t, extrapolate)
             if not res.converged or gap <= FORCE_RTOL * self.load:
                 return res
-        res = self._lift(start, u, states, dt, t, extrapolate)
-        if res.converged and self.cell[0] > 0.0:  # the load pulls it back onto the stop
-            res, _ = self._trial(0.0, u, states, dt, t, extrapolate)
-        return res
+            first = (0.0, res, gap)
+        return self._lift(start, first, u, states, dt, t, extrapolate)
 
-    def _lift(self, start, u, states, dt, t, extrapolate) -> NewtonResult:
-        """The step's solve with the grip where the force is the load (secant iteration)."""
-        guess = start + (self.velocity[self.top_dof] * dt if extrapolate else 0.0)
-        a = min(guess, 0.0)
-        res, ga = self._trial(a, u, states, dt, t, extrapolate)
+    def _lift(self, start, first, u, states, dt, t, extrapolate) -> NewtonResult:
+        """The step's solve with the grip where the force is the load: a secant iteration on
+        the grip's length, kept within [-limit, 0] (0: the stop, where a force below the load
+        ends it). ``first``: the trial already made on the stop, or None. The Newton
+        iterations of every trial are counted."""
+        if first is None:
+            guess = start + (self.velocity[self.top_dof] * dt if extrapolate else 0.0)
+            a = min(max(guess, -self.limit), 0.0)
+            res, ga = self._trial(a, u, states, dt, t, extrapolate)
+        else:
+            a, res, ga = first
         iterations = res.iterations
+
+        def done(r, ok=True, why=""):
+            return NewtonResult(r.u, iterations, r.residuals, ok and r.converged,
+                                why or r.reason, r.f_int)
+
         for _ in range(MAX_TRIALS):
             if not res.converged:
-                return res
-            if abs(ga) <= FORCE_RTOL * self.load:
-                return NewtonResult(res.u, iterations, res.residuals, True, "", res.f_int)
+                return done(res)
+            if abs(ga) <= FORCE_RTOL * self.load or (a == 0.0 and ga < 0.0):
+                return done(res)  # on the load, or back on the stop below it
             k = self.slope if self.slope and self.slope > 0 else None
-            b = a - ga / k if k else a - np.sign(ga) * FIRST_PROBE
-            if -b > self.limit:
-                return NewtonResult(res.u, iterations, res.residuals, False,
-                                    f"the load {self.load:g} N would shorten the complex by "
-                                    f"more than {self.limit:.3g} cm ([length] max_change)")
+            b = min(max(a - ga / k if k else a - np.sign(ga) * FIRST_PROBE, -self.limit), 0.0)
+            if b == a == -self.limit:  # the force still above the load at the limit
+                return done(res, False, f"the load {self.load:g} N would shorten the complex "
+                                        f"by more than {self.limit:.3g} cm ([length] "
+                                        f"max_change)")
             rb, gb = self._trial(b, u, states, dt, t, extrapolate)
             iterations += rb.iterations
             if rb.converged and b != a:
                 self.slope = (gb - ga) / (b - a)
             a, ga, res = b, gb, rb
-        return NewtonResult(res.u, iterations, res.residuals, False,
-                            f"the grip's length did not settle on the load {self.load:g} N in "
-                            f"{MAX_TRIALS} trials")
+        return done(res, False, f"the grip's length did not settle on the load "
+                                f"{self.load:g} N in {MAX_TRIALS} trials")

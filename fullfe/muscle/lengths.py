@@ -31,6 +31,7 @@ max_change``, a fraction of its reference length); :func:`check_length` holds a 
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,6 +103,9 @@ class LengthHistory:
     def velocity(self, t):
         """:math:`d\\Delta L/dt` (cm/s) at ``t``: exact for the families (the right-hand
         derivative at a corner), the segment's slope for a CSV."""
+        if self.isotonic:
+            raise ValueError(f"'{self.name}': an isotonic contraction's velocity is found by "
+                             f"the solve (length.csv), not given")
         tt = np.asarray(t, dtype=float)
         s = np.clip(tt, 0.0, self.duration) / self.duration
         p = dict(self.params)
@@ -179,6 +183,11 @@ def _from_csv(path: Path, duration: float) -> LengthHistory:
     header, rows = read_csv(path)
     cols = numeric_columns(path, header, rows, ("t", "dL"))
     t, dL = cols["t"], cols["dL"]
+    bad = ~(np.isfinite(t) & np.isfinite(dL))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"{path}: data row {k + 1} is not finite (t = {t[k]!r}, "
+                         f"dL = {dL[k]!r})")
     if t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError(f"{path}: times must be at least two, strictly increasing")
     if abs(t[0]) > 1e-12 * duration or t[-1] < duration * (1 - 1e-12):
@@ -186,7 +195,8 @@ def _from_csv(path: Path, duration: float) -> LengthHistory:
                          f"[{t[0]:g}, {t[-1]:g}]")
     if dL[0] != 0.0:
         raise ValueError(f"{path}: dL at t = 0 must be 0 (the reference length), got {dL[0]!r}")
-    return LengthHistory(safe_name(path.stem, "length"), "csv", (), duration,
+    digest = hashlib.sha256(np.stack([t, dL]).tobytes()).hexdigest()[:8]
+    return LengthHistory(f"{safe_name(path.stem, 'length')}_{digest}", "csv", (), duration,
                          tuple(map(float, t)), tuple(map(float, dL)))
 
 

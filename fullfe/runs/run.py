@@ -10,8 +10,8 @@ only scores the claims needs the time series and the lines.
 
 A contraction with a length history (:mod:`fullfe.muscle.lengths`) is written to
 ``<out>/fe/<profile>+<length>/`` with the same files plus ``length.csv``: t, dL, the
-complex's length and velocity, and the fibre stretch rate at each RoI. An isometric one is
-written exactly as before.
+complex's length and velocity, and the fibre stretch rate at each RoI. An isometric one's
+results are those of before (its ``meta.json``'s configuration now lists ``[length]``).
 """
 
 from __future__ import annotations
@@ -158,19 +158,15 @@ class Recorder:
         return force
 
     def length_columns(self) -> tuple[list[str], list[np.ndarray]]:
-        """``length.csv``'s header and columns: t, dL (cm), the complex's length L (cm) and
-        velocity dL/dt (cm/s: the history's own; an isotonic one's backward difference), and
-        each RoI's fibre stretch rate (1/s, the backward difference of its stretch; 0 at the
-        first instant). dL is the grip's displacement as solved."""
+        """``length.csv``'s header and columns: t, dL (cm, the grip's displacement as solved),
+        the complex's length L (cm) and velocity (cm/s), and each RoI's fibre stretch rate
+        (1/s): the velocity and the rates are backward differences, as the fibre law sees its
+        rate (0 at the first instant)."""
         t = np.asarray(self.times, dtype=float)
         dL = np.array([u[self.top_node, 1] for u in self.u])  # the grip, as solved
         L0 = reference_length(self.model.geometry)
         header = ["t", "dL", "mtc_length", "mtc_velocity"]
-        if self.length.isotonic:  # found by the solve: its backward difference
-            v = np.concatenate([[0.0], np.diff(dL) / np.diff(t)])
-        else:
-            v = np.asarray(self.length.velocity(t), dtype=float)
-        cols = [t, dL, L0 + dL, v]
+        cols = [t, dL, L0 + dL, np.concatenate([[0.0], np.diff(dL) / np.diff(t)])]
         for r in ROI_NAMES:
             lam = self.roi[roi_column(r, "stretch")]
             rate = np.concatenate([[0.0], np.diff(lam) / np.diff(t)])
@@ -270,7 +266,7 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
             t_c = float(times[np.argmax(force < 0.0)])
             summary["compression_from_t"] = t_c
             logging.getLogger(__name__).warning(
-                f"warning: {run_name(profile, length)}: the complex is in compression (force "
+                f"{run_name(profile, length)}: the complex is in compression (force "
                 f"< 0) from t = {t_c:.3g} s; a real tendon would go slack there, which this "
                 f"model leaves out (fullfe/MODEL.md)")
     if recorder is not None:

@@ -160,13 +160,15 @@ def _parallel(tasks, jobs):
 
 
 def write_summary(out: Path) -> Path:
-    """``<out>/fe/summary.csv``: one row per complete profile folder."""
+    """``<out>/fe/summary.csv``: one row per complete profile folder, named by its folder
+    (a contraction with a length history: ``<profile>+<length>``)."""
     fe = fe_folder(out)
     rows = []
     for meta_path in sorted(fe.glob("*/meta.json")):
         m = read_json(meta_path)
         if m and m.get("complete"):
-            rows.append([m["profile"]["name"]] + [m.get(c) for c in SUMMARY_COLUMNS[1:]])
+            name = meta_path.parent.name if "length" in m else m["profile"]["name"]
+            rows.append([name] + [m.get(c) for c in SUMMARY_COLUMNS[1:]])
     path = fe / "summary.csv"
     write_csv(path, SUMMARY_COLUMNS, rows)
     return path

@@ -92,9 +92,14 @@ def test_specs_parse_and_bad_ones_name_the_value(tmp_path):
     path.write_text("t,dL\n0,0.1\n1,0\n")
     with pytest.raises(ValueError, match="dL at t = 0 must be 0"):
         get_length(str(path))
+    path.write_text("t,dL\n0,0\n0.5,nan\n1,0\n")
+    with pytest.raises(ValueError, match="data row 2 is not finite"):
+        get_length(str(path))
     path.write_text("t,dL\n0,0\n0.5,-0.2\n1,-0.2\n")
     csv_length = get_length(str(path))
-    assert csv_length.name == "moved" and csv_length(0.25) == pytest.approx(-0.1)
+    assert csv_length.name.startswith("moved_") and csv_length(0.25) == pytest.approx(-0.1)
+    path.write_text("t,dL\n0,0\n0.5,-0.3\n1,-0.3\n")  # same file, new content: a new name
+    assert get_length(str(path)).name not in (csv_length.name, "moved")
 
 
 def test_the_isometric_problem_is_the_models_own_and_too_far_is_an_error():
@@ -168,6 +173,15 @@ def test_pennate_fe_with_a_length_history_writes_its_own_folder(tmp_path):
     assert not (out / "fe" / "L_A0.5").exists()
     assert main(["fe", "--profiles", "L_A0.5", "--config", str(cfg), "--out", str(out),
                  "--length", "sine:amp=3"]) == 2
+    # beside the isometric run of the same profile, the isometric analyses read that one
+    assert main(["fe", "--profiles", "L_A0.5", "--config", str(cfg), "--out", str(out),
+                 "--jobs", "1", "--outputs", "none"]) == 0
+    from analysis.findings.results import load_all
+
+    results = load_all(out)
+    assert list(results) == ["L_A0.5"] and "length" not in results["L_A0.5"].meta
+    names = [r["profile"] for r in csv.DictReader(open(out / "fe" / "summary.csv"))]
+    assert sorted(names) == ["L_A0.5", "L_A0.5+ramp_v0.5_onset0.5"]
 
 
 def test_an_afterloaded_isotonic_contraction_holds_the_force_at_the_load(coarse):
