@@ -8,6 +8,8 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from fullfe.base.io import read_csv, read_json
 
 FIGURE = "fig_nonisometric.png"
@@ -21,6 +23,23 @@ def read_claims(folder: Path) -> list[dict]:
     out = [dict(zip(header, r, strict=True)) for r in rows]
     for r in out:
         r["values"] = json.loads(r["values"])
+    return out
+
+
+def medians(folder: Path) -> dict[str, tuple[float, float, float]]:
+    """Per contraction, over every profile and RoI: the median r_s(force, p), the median
+    r_s(force, strain) (e1, gmax, evol) and the share of those >= 0.95 (``correlations.csv``;
+    an undefined r_s counts as -1)."""
+    header, rows = read_csv(Path(folder) / "correlations.csv")
+    col = {c: i for i, c in enumerate(header)}
+    out = {}
+    for c in dict.fromkeys(r[col["contraction"]] for r in rows):
+        mine = [r for r in rows if r[col["contraction"]] == c]
+        value = lambda r: float(r[col["r_s"]]) if r[col["r_s"]] != "" else -1.0  # noqa: E731
+        p = [value(r) for r in mine if r[col["pair"]] == "force~p"]
+        s = [value(r) for r in mine if r[col["pair"]] != "force~p"]
+        out[c] = (float(np.median(p)), float(np.median(s)),
+                  float(np.mean(np.array(s) >= 0.95)))
     return out
 
 
@@ -67,6 +86,11 @@ def nonisometric_section(out: Path, dest: Path) -> list[str] | None:
             cells.append(f"{r['verdict']}" + (f" ({label} {v:.2f})" if v is not None else ""))
         md.append(f"| {c} | " + " | ".join(cells) + " |")
     md.append("")
+    med = medians(root)
+    md += ["Over every profile and RoI (median r_s; in brackets the share of r_s(force, strain) "
+           "at least 0.95): " + "; ".join(
+               f"{c}: force–p {m[0]:.2f}, force–strain {m[1]:.2f} ({m[2]:.0%})"
+               for c, m in med.items()) + ".", ""]
     fig = root / FIGURE
     if fig.is_file():
         Path(dest).mkdir(parents=True, exist_ok=True)

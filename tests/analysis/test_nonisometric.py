@@ -35,6 +35,8 @@ def test_the_study_scores_every_contraction_and_resumes(tmp_path):
     assert len(summary_lines(study.folder)) == len(CONTRACTIONS)
     md = nonisometric_section(tmp_path, tmp_path / "report")
     assert any(line.startswith("| shortening | ") for line in md)
+    assert any("isometric: force–p" in line and "force–strain 1.00 (100%)" in line
+               for line in md)
     assert (tmp_path / "report" / "fig_nonisometric.png").is_file()
     text = build_markdown(cfg, [], [], [], [], nonisometric=md)
     assert "## 7. Beyond isometric" in text
