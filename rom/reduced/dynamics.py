@@ -137,7 +137,8 @@ class _Sub(NamedTuple):
     failed: jax.Array
 
 
-def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
+def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
+                length=None):
     """From ``t0`` to ``t1`` with cut-back: on a failed Newton solve the (sub)step is halved,
     up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, force, fields,
     (evaluations, tangents), cutbacks, converged)``. Newton starts from the carried tangent
@@ -145,7 +146,8 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
 
     From :func:`rest` (``c.first``) the step is the start, to the activation at ``t1``: its
     physical length is :data:`~fullfe.fem.quasistatic.SLOW` whatever ``t1 - t0``, and it is not
-    cut back (a shorter start has no meaning)."""
+    cut back (a shorter start has no meaning). ``length``: the grip's ΔL(t) (None:
+    isometric), which Newton and the outputs see through the lifting."""
     zeros = opr.outputs_like(op, st.roi, c.q)
     init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(0),
                 jnp.array(False), jnp.array(False))
@@ -156,12 +158,13 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
     def body(s: _Sub):
         h = jnp.minimum(s.h, t1 - s.t)
         a = activation(s.t + h)
+        load = a if length is None else (a, length(s.t + h))
         first = s.carry.first
         hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
         guess = jnp.where(s.retry, s.carry.q, predict(s.carry, hp, a, ctl))
-        q, fac, parts, n, nt, ok = newton.robust(op, guess, _frozen(op, s.states, hp), a, ctl,
-                                                 s.carry.factors, s.retry | first)
-        new_st, force, fields = accept(op, s.states, q, parts, hp, a)
+        q, fac, parts, n, nt, ok = newton.robust(op, guess, _frozen(op, s.states, hp), load,
+                                                 ctl, s.carry.factors, s.retry | first)
+        new_st, force, fields = accept(op, s.states, q, parts, hp, load)
         nc = s.carry.advanced(q, a, hp, fac)
         pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
         # as the full model: a failure from the extrapolated guess is retried once from the
@@ -179,13 +182,15 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
             out.cuts, ~out.failed)
 
 
-def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl):
+def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
+               length=None):
     """From ``t0`` to ``t1`` in one step of :func:`rom.reduced.newton.fixed` (no cut-back)."""
     h = t1 - t0
     a = activation(t1)
-    q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h), a,
-                                            ctl)
-    new_st, force, fields = accept(op, st, q, parts, h, a)
+    load = a if length is None else (a, length(t1))
+    q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h),
+                                            load, ctl)
+    new_st, force, fields = accept(op, st, q, parts, h, load)
     return (c.advanced(q, a, h, fac), new_st, force, fields, (n, nt), jnp.array(0), ok)
 
 
@@ -274,8 +279,10 @@ class QuasiStaticSolver(diffrax.AbstractSolver):
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         del terms, made_jump
         step = fixed_step if self.fixed else robust_step
-        c, st, force, fields, n, cuts, ok = step(self.op, solver_state, y0.states, t0, t1,
-                                                 args.evaluate, self.ctl)
+        act, length = args if isinstance(args, tuple) else (args, None)
+        c, st, force, fields, n, cuts, ok = step(
+            self.op, solver_state, y0.states, t0, t1, act.evaluate, self.ctl,
+            None if length is None else length.evaluate)
         y1 = _y(st, c, force, fields, n, cuts, ok)
         result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful,
                                        diffrax.RESULTS.nonlinear_divergence)
@@ -290,7 +297,8 @@ FIXED_AFTER = 2
 Newton failed at step 2 of NL10_A1.0 and NL5_A0.7 with 4 evaluations, at no later step."""
 
 
-def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False):
+def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False,
+                  length=None):
     """Reduced solution through ``times`` (nt,) under ``activation`` (nt,) values, by
     :func:`diffrax.diffeqsolve`. Returns a dict of per-time arrays: ``q`` (nt, r), ``force``,
     ``fields`` (the RoI points' (F-bar, S, S_vol)), ``iterations`` (Newton evaluations),
@@ -300,22 +308,28 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
     The loop starts at :func:`rest`, one step before ``times[0]`` (not saved): its first step
     is the start (:func:`start`). ``fixed``: every step with a fixed number of Newton
     evaluations, except the start and the first :data:`FIXED_AFTER`, whose predictor has too
-    little history (the first leaves the rest state), which take the robust form."""
+    little history (the first leaves the rest state), which take the robust form.
+    ``length``: the grip's ΔL (cm) at ``times`` (None: isometric, the program as before); the
+    operator must carry the lifting (:attr:`rom.reduced.operator.Points.lift`)."""
     interp = diffrax.LinearInterpolation(times, activation)
+    moved = None if length is None else diffrax.LinearInterpolation(times, length)
     carry, st = rest(op, activation[0])
     grid = jnp.concatenate([(2 * times[0] - times[1])[None], times])  # rest, then times
     k0 = FIXED_AFTER + 1 if fixed else 0  # robust steps before the loop (grid[k0] its start)
     ok, first = jnp.array(True), []
     for k in range(k0):
         carry, st, force, out, n, cuts, ok_k = robust_step(op, carry, st, grid[k], grid[k + 1],
-                                                           interp.evaluate, ctl)
+                                                           interp.evaluate, ctl,
+                                                           None if moved is None else
+                                                           moved.evaluate)
         ok = ok & ok_k
         first.append(_saved(0, _y(st, carry, force, out, n, cuts, ok), None))
     force, out = opr.outputs_like(op, st.roi, carry.q)
     y0 = _y(st, carry, force, out, (0, 0), 0, ok)  # not saved: at rest, or first[-1] saved instead
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, args: rates(op, y)), QuasiStaticSolver(op, carry, ctl, fixed),
-        t0=grid[k0], t1=times[-1], dt0=None, y0=y0, args=interp,
+        t0=grid[k0], t1=times[-1], dt0=None, y0=y0,
+        args=interp if moved is None else (interp, moved),
         saveat=diffrax.SaveAt(ts=grid[max(k0, 1):], fn=_saved),
         stepsize_controller=diffrax.StepTo(ts=grid[k0:]),
         max_steps=grid.shape[0] - 1 - k0, adjoint=diffrax.ForwardMode(), throw=False)

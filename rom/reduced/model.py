@@ -6,7 +6,7 @@ import os
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import jax
 import jax.numpy as jnp
@@ -74,18 +74,34 @@ class ReducedModel:
     def n_modes(self) -> int:
         return self.op.n_modes
 
-    def solve(self, mu) -> ReducedSolution:
+    def solve(self, mu, length=None) -> ReducedSolution:
         """The outputs of one profile ``mu`` (a name, spec, :class:`Profile`, callable or
-        activation values on the model's time grid)."""
+        activation values on the model's time grid), isometric or with the grip moved through
+        ``length`` (a :class:`~fullfe.muscle.lengths.LengthHistory` or ΔL values on the grid;
+        the model must carry the lifting, and an answer under a length history is never
+        trusted until the model is trained and calibrated on such histories)."""
         from rom.reduced.dynamics import (
             solve,  # diffrax: imported by a solve, not by a query's load
         )
 
         a = activation_history(mu, self.times)
+        dL = None if length is None else jnp.asarray(
+            length(self.times) if callable(length) else length, dtype=float)
+        if dL is not None and dL.shape != self.times.shape:
+            raise ValueError(f"length values must be one per time of the model's grid "
+                             f"({self.times.size}), got shape {dL.shape}")
         t0 = time.perf_counter()
-        out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control)
+        out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control,
+                    length=dL)
         out = jax.tree.map(np.asarray, out)
-        return self._finish(out, a, time.perf_counter() - t0)
+        sol = self._finish(out, a, time.perf_counter() - t0)
+        if dL is not None:  # trained and calibrated on isometric histories only
+            est = sol.estimate or ErrorEstimate({}, {}, {}, sol.all_converged)
+            sol = replace(sol, estimate=ErrorEstimate(
+                est.indicators, est.estimated, {g: float("inf") for g in est.upper},
+                est.converged, (*est.reasons, "outside the training: a length history (the "
+                                "model is trained on isometric contractions)")))
+        return sol
 
     def solve_exported(self, mu) -> ReducedSolution:
         """As :meth:`solve`, through the solve exported to the compilation cache folder

@@ -43,10 +43,12 @@ _P = (None, 0, 0, 0, None)  # vmap over points: material and activation shared
 
 
 class Points(NamedTuple):
-    """Gauss points of one material group, each with its reduced operator."""
+    """Gauss points of one material group, each with its reduced operator, and (a model
+    built for length histories) the rows of ``f`` that a unit grip displacement moves."""
 
     G: jax.Array  # (P, 8, r): rows of (vec F at the point, vec F at the element centre)
     weight: jax.Array  # (P,): cubature weight (area, cm^2) in the reduced residual
+    lift: jax.Array | None = None  # (P, 8): f's rows of the lifting (u_y = 1 on the grip)
 
     @property
     def size(self) -> int:
@@ -101,13 +103,26 @@ class CubatureOperator(eqx.Module):
         return sum(p.size for p in self.newton)
 
 
-def point_f(pts: Points, q):
+def point_f(pts: Points, q, dL=None):
     """``f`` (P, 8) at the points at reduced coordinates ``q`` (one matrix-vector product;
-    an indicator set's extra modes at zero)."""
+    an indicator set's extra modes at zero), with the grip moved by ``dL`` (cm; None: not
+    moved, isometric): the lifting :math:`u = \\Phi q + \\Delta L\\, e_{grip}`."""
     r = pts.G.shape[-1]
     if q.shape[0] < r:
         q = jnp.concatenate([q, jnp.zeros(r - q.shape[0], q.dtype)])
-    return (pts.G.reshape(-1, r) @ q).reshape(-1, 8) + jnp.asarray(IDENTITY, q.dtype)
+    f = (pts.G.reshape(-1, r) @ q).reshape(-1, 8) + jnp.asarray(IDENTITY, q.dtype)
+    if dL is None:
+        return f
+    if pts.lift is None:
+        raise ValueError("this reduced model has no lifting of the grip: it was built for "
+                         "isometric contractions")
+    return f + dL * pts.lift
+
+
+def loads(a):
+    """``(activation, dL)`` of a step's loads: the activation alone (isometric: dL None) or
+    the pair."""
+    return (a[0], a[1]) if isinstance(a, tuple) else (a, None)
 
 
 def point_c(pts: Points, q):
@@ -138,7 +153,7 @@ def indicator_residual(op: CubatureOperator, q, states, dt, a):
         return jnp.zeros(1, q.dtype), ()
     R, new = 0.0, []
     for mat, pts, st in zip(op.materials, op.indicator, states, strict=True):
-        d, ns, _, _ = _update(mat, pts, q, st, dt, a)
+        d, ns, _, _ = _update(mat, pts, q, st, dt, a)  # a: the loads, as in _update
         R = R + _project(pts, d)
         new.append(ns)
     return R * op.thickness, tuple(new)
@@ -165,11 +180,13 @@ def _project(pts: Points, d):
 
 
 def residual(op: CubatureOperator, q, frozen, a):
-    """Reduced residual (r,), per group the evaluation's parts, and the smallest J."""
+    """Reduced residual (r,), per group the evaluation's parts, and the smallest J (``a``:
+    the step's loads, :func:`loads`)."""
+    a, dL = loads(a)
     R, parts, jmin = 0.0, [], jnp.inf
     for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
         d, (_, _, pp), jm = jax.vmap(point_force, in_axes=_P)(
-            mat, point_f(pts, q), pts.weight, fz, a)
+            mat, point_f(pts, q, dL), pts.weight, fz, a)
         R = R + _project(pts, d)
         parts.append(pp)
         jmin = jnp.minimum(jmin, jnp.min(jm))
@@ -179,10 +196,11 @@ def residual(op: CubatureOperator, q, frozen, a):
 def residual_tangent(op: CubatureOperator, q, frozen, a):
     """Reduced residual (r,), tangent (r, r), the parts and the smallest J. The tangent's
     projection is one matrix product: :math:`[G_p]^T [A_p G_p]` over all points."""
+    a, dL = loads(a)
     R, K, parts, jmin = 0.0, 0.0, [], jnp.inf
     for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
         d, A, (_, _, pp), jm = jax.vmap(point_force_tangent, in_axes=_P)(
-            mat, point_f(pts, q), pts.weight, fz, a)
+            mat, point_f(pts, q, dL), pts.weight, fz, a)
         R = R + _project(pts, d)
         n = pts.G.shape[-1]
         Y = jnp.matmul(A, pts.G)  # (P, 8, r)
@@ -197,6 +215,7 @@ def _point_shapes(material, frozen, a):
     solver's loops need zeros of them: tracing a whole residual for its shapes was a large
     part of the compilation time)."""
     one = jax.tree.map(lambda x: x[0], frozen)
+    a = loads(a)[0]
     return jax.eval_shape(lambda: point_frozen_stress(material, jnp.ones(3), one, a)[1])
 
 
@@ -223,8 +242,9 @@ def outputs_like(op: CubatureOperator, roi_states, q):
 
 def _update(material, pts: Points, q, states, dt, a, f=None):
     """One stress update at the points: (point forces d (P, 8), new states, S, S_vol)."""
+    a, dL = loads(a)
     fz = freeze(material, states, dt)
-    f = point_f(pts, q) if f is None else f
+    f = point_f(pts, q, dL) if f is None else f
     d, (S, S_vol, parts), _ = jax.vmap(point_force, in_axes=_P)(material, f, pts.weight, fz,
                                                                  a)
     return d, advance(material, states, parts, dt), S, S_vol
@@ -240,6 +260,6 @@ def outputs(op: CubatureOperator, q, force_states, roi_states, dt, a):
         force = force - op.thickness * jnp.sum(h * d)
         new_force.append(new)
     mat, pts = op.materials[op.roi_group], op.roi
-    f = point_f(pts, q)
+    f = point_f(pts, q, loads(a)[1])
     _, new_roi, S, S_vol = _update(mat, pts, q, roi_states, dt, a, f)
     return force, tuple(new_force), new_roi, (jax.vmap(fbar)(f), S, S_vol)

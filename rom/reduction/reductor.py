@@ -43,8 +43,9 @@ class GalerkinReductor:
     """
 
     def __init__(self, fom: MuscleModel, basis: np.ndarray, weights: np.ndarray | None = None,
-                 indicator: tuple[np.ndarray, np.ndarray] | None = None):
+                 indicator: tuple[np.ndarray, np.ndarray] | None = None, lifted: bool = False):
         self.fom, self.problem = fom, fom.problem
+        self.lifted = bool(lifted)  # its points carry the lifting of the grip (length histories)
         self.free = ~self.problem.constrained()
         basis = np.asarray(basis, dtype=float)
         if basis.ndim != 2 or basis.shape[0] != self.free.sum():
@@ -93,9 +94,16 @@ class GalerkinReductor:
                basis: np.ndarray | None = None) -> Points:
         """The :class:`Points` of Gauss point ``local[i]`` of element ``elements[i]``: their
         reduced operators :math:`G = D\\Phi_e` (:func:`rom.reduced.operator.point_operators`)."""
-        phi = self.full_basis(basis)[element_dofs(self.problem.mesh)[elements]]
+        dofs = element_dofs(self.problem.mesh)[elements]
+        phi = self.full_basis(basis)[dofs]
         G = point_operators(phi, self.dNdX[elements, local], self.dN_centre[elements])
-        return Points(jnp.asarray(G), jnp.asarray(weight, dtype=float))
+        lift = None
+        if self.lifted:  # the grip's u_y = 1: f's rows it moves (the lifting of Delta L)
+            grip = np.zeros(self.free.size)
+            grip[2 * self.problem.boundary_nodes("top") + 1] = 1.0
+            lift = jnp.asarray(force_rows(grip[dofs], self.dNdX[elements, local],
+                                          self.dN_centre[elements]))
+        return Points(jnp.asarray(G), jnp.asarray(weight, dtype=float), lift)
 
     def roi_points(self) -> tuple[np.ndarray, np.ndarray]:
         """(belly-local element, local point) of every RoI Gauss point, each once."""

@@ -6,6 +6,7 @@ import pytest
 
 from fullfe.muscle.history import ROI_NAMES
 from fullfe.muscle.model import build_model
+from fullfe.muscle.profiles import get_profile
 from rom.reduced.newton import NewtonControl
 from rom.reduction.reductor import GalerkinReductor
 from rom.reduction.snapshots import fe_snapshots
@@ -58,3 +59,32 @@ def test_reductor_refuses_bad_input(coarse_cfg):
         GalerkinReductor(fom, np.eye(n_free), weights=-np.ones((fom.mesh.t.shape[1], 4)))
     with pytest.raises(ValueError, match="weights"):
         GalerkinReductor(fom, np.eye(n_free), weights=np.ones(fom.mesh.t.shape[1]))
+
+
+def test_the_lifting_of_the_grip_is_exact_in_the_full_rank_limit(coarse_cfg):
+    """A length history enters the reduced model through the lifting u = Φq + ΔL e_grip
+    (issue 28's reduced model, its kernel): with every mode and point it is the FE under the
+    same history; with ΔL = 0 it is the isometric solve, bit for bit; its answer is never
+    trusted (not trained on length histories); a model built without the lifting refuses."""
+    from fullfe.muscle.lengths import get_length
+    from fullfe.runs.run import run_profile
+
+    fom = build_model(coarse_cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    control = NewtonControl(xtol=1e-12)
+    rom = GalerkinReductor(fom, np.eye(n_free), lifted=True).reduce(rate_lag=0.0,
+                                                                     control=control)
+    shortening = get_length("ramp:v=-0.2")
+    rec = {}
+    run_profile(fom, get_profile(PROFILE), recorder=rec, length=shortening)
+    sol = rom.solve(PROFILE, length=shortening)
+    assert sol.all_converged and np.sum(sol.cutbacks) == 0
+    assert rel(sol.history.force, rec["history"].force) < 5e-9  # measured 6.5e-10
+    assert rel(sol.history["D_p"], rec["history"]["D_p"]) < 3e-8  # measured 5.6e-10
+    assert not sol.estimate.trusted and "length history" in sol.estimate.reasons[-1]
+    still = rom.solve(PROFILE, length=np.zeros(rom.times.size))
+    iso = rom.solve(PROFILE)
+    assert np.array_equal(still.history.force, iso.history.force)
+    flat = GalerkinReductor(fom, np.eye(n_free)[:, :4]).reduce()
+    with pytest.raises(ValueError, match="no lifting of the grip"):
+        flat.solve(PROFILE, length=shortening)
