@@ -119,7 +119,8 @@ def test_a_step_integrates_the_continuous_prony_form(full_rank):
     h = 1e-3
     c1, st1, f, fl, it, cuts, ok = step(op, c, st, 0.3, 0.3 + h, ramp, ctl)
     assert bool(ok) and int(cuts) == 0
-    y = [Y(s, q, f, fl, jnp.zeros(0), jnp.asarray(0.0), jnp.asarray(0.0), jnp.asarray(1.0))
+    zero = jnp.asarray(0.0)
+    y = [Y(s, q, f, fl, jnp.zeros(0), zero, zero, zero, jnp.asarray(1.0))
          for s, q in ((st, c.q), (st1, c1.q))]
     r0, r1 = (rates(op, yy).states.newton[0] for yy in y)
     z0, z1 = (s.newton[0].H - s.newton[0].S_dev[:, None, :] for s in (st, st1))
