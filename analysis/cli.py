@@ -184,13 +184,13 @@ def _query(args) -> int:
     spec = args.csv or args.profile
     if not spec:
         raise ValueError("give --profile SPEC or --csv FILE")
-    duration = float(_config(args)["time"]["duration"])
-    if not get_length(args.length, duration).isometric:  # a bad spec: status 2, first
+    cfg = _config(args)
+    if not get_length(args.length, float(cfg["time"]["duration"])).isometric:  # bad: status 2
         if args.no_fallback:
             print(f"pennate query: no reduced answer, UNTRUSTED: {ISOMETRIC_ONLY} (drop "
                   f"--no-fallback to have it answer)", file=sys.stderr)
             return 1
-        res = query_length(build_model(_config(args)), spec, args.length, Path(args.out),
+        res = query_length(build_model(cfg), spec, args.length, Path(args.out),
                            plot=args.plot)
         print("\n".join(res.lines()))
         return 0
@@ -198,7 +198,7 @@ def _query(args) -> int:
     if not rom_file.is_file():
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate rom train --from "
                          f"{args.out}` first, or pass --rom FILE")
-    res = query(build_model(_config(args)), spec, rom_file, Path(args.out), plot=args.plot,
+    res = query(build_model(cfg), spec, rom_file, Path(args.out), plot=args.plot,
                 verify=args.verify, fallback=not args.no_fallback)
     print("\n".join(res.lines()))
     return 0 if res.trusted else 1

@@ -79,15 +79,19 @@ class LengthHistory:
         """Its ΔL is found by the solve (a load), not given."""
         return self.family == "isotonic"
 
-    def __call__(self, t):
-        """:math:`\\Delta L` (cm) at times ``t`` (s), clamped to [0, T]."""
+    def _given(self, t, what: str):
+        """``(t, t/T clamped to [0, 1], the parameters, T)``; an isotonic history's ``what``
+        is found by the solve, so asking for it is an error."""
         if self.isotonic:
-            raise ValueError(f"'{self.name}': an isotonic contraction's length is found by the "
+            raise ValueError(f"'{self.name}': an isotonic contraction's {what} is found by the "
                              f"solve (length.csv), not given")
         tt = np.asarray(t, dtype=float)
-        s = np.clip(tt, 0.0, self.duration) / self.duration
-        p = dict(self.params)
-        T = self.duration
+        return tt, np.clip(tt, 0.0, self.duration) / self.duration, dict(self.params), \
+            self.duration
+
+    def __call__(self, t):
+        """:math:`\\Delta L` (cm) at times ``t`` (s), clamped to [0, T]."""
+        tt, s, p, T = self._given(t, "length")
         if self.family == "isometric":
             out = np.zeros_like(s)
         elif self.family == "ramp":
@@ -103,13 +107,7 @@ class LengthHistory:
     def velocity(self, t):
         """:math:`d\\Delta L/dt` (cm/s) at ``t``: exact for the families (the right-hand
         derivative at a corner), the segment's slope for a CSV."""
-        if self.isotonic:
-            raise ValueError(f"'{self.name}': an isotonic contraction's velocity is found by "
-                             f"the solve (length.csv), not given")
-        tt = np.asarray(t, dtype=float)
-        s = np.clip(tt, 0.0, self.duration) / self.duration
-        p = dict(self.params)
-        T = self.duration
+        tt, s, p, T = self._given(t, "velocity")
         if self.family == "isometric":
             out = np.zeros_like(s)
         elif self.family == "ramp":

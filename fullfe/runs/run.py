@@ -180,21 +180,13 @@ class Recorder:
         return History(t, self.profile(t), self.force, self.roi)
 
 
-def profile_hash(profile: Profile) -> str:
-    """A hash of everything that defines a profile (a CSV's samples included)."""
+def profile_hash(history: Profile | LengthHistory) -> str:
+    """A hash of everything that defines an activation profile or a length history (a CSV's
+    samples included)."""
     import hashlib
     import json
 
-    blob = json.dumps(asdict(profile), sort_keys=True, default=float).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
-
-
-def length_hash(length: LengthHistory) -> str:
-    """A hash of everything that defines a length history (a CSV's samples included)."""
-    import hashlib
-    import json
-
-    blob = json.dumps(asdict(length), sort_keys=True, default=float).encode()
+    blob = json.dumps(asdict(history), sort_keys=True, default=float).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
@@ -216,7 +208,7 @@ def is_complete(folder: Path, config_hash: str, profile: Profile | None = None,
             meta.get("outputs", OPTIONAL_OUTPUTS)):
         return False
     if length is not None and not length.isometric \
-            and meta.get("length_hash") != length_hash(length):
+            and meta.get("length_hash") != profile_hash(length):
         return False
     return profile is None or meta.get("profile_hash") == profile_hash(profile)
 
@@ -261,7 +253,7 @@ def run_profile(model: MuscleModel, profile: Profile, out: Path | None = None,
     if moving:
         summary["length"] = {k: v for k, v in asdict(length).items()
                              if k not in ("times", "values")}
-        summary["length_hash"] = length_hash(length)
+        summary["length_hash"] = profile_hash(length)
         if np.any(force < 0.0):  # the model carries compression; a real tendon goes slack
             t_c = float(times[np.argmax(force < 0.0)])
             summary["compression_from_t"] = t_c

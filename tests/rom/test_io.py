@@ -124,6 +124,18 @@ def test_a_changed_model_file_is_refused_and_an_unhashed_one_loses_its_error_mod
     assert older.error_model is None  # but the error model it claims is not used
 
 
+def _saved(cfg, tmp_path):
+    """``(model, metadata, arrays)`` of a small model file saved in ``tmp_path``."""
+    import json
+
+    fom = build_model(cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, np.eye(n_free)[:, :3]))
+    with np.load(path, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    return fom, json.loads(str(arrays.pop("meta"))), arrays
+
+
 @pytest.mark.parametrize(("name", "value", "match"), [
     ("basis", "nan", "'basis' is not all finite"),
     ("basis", "short", r"'basis' has shape \(\d+, 3\), expected"),
@@ -134,12 +146,7 @@ def test_bad_arrays_are_refused(coarse_cfg, tmp_path, name, value, match):
 
     from rom.reduction.io import content_hash
 
-    fom = build_model(coarse_cfg)
-    n_free = int((~fom.problem.constrained()).sum())
-    path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, np.eye(n_free)[:, :3]))
-    with np.load(path, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files}
-    meta = json.loads(str(arrays.pop("meta")))
+    fom, meta, arrays = _saved(coarse_cfg, tmp_path)
     a = arrays[name].copy()
     arrays[name] = {"nan": np.where(a == a.max(), np.nan, a), "short": a[:-2],
                     "wide": np.concatenate([a, a[:, :1]], axis=1)}[value]
@@ -163,12 +170,7 @@ def test_a_bad_model_file_is_a_clear_error_with_exit_status_2(coarse_cfg, tmp_pa
 
     from analysis.cli import main
 
-    fom = build_model(coarse_cfg)
-    n_free = int((~fom.problem.constrained()).sum())
-    path = save_reductor(tmp_path / "rom.npz", GalerkinReductor(fom, np.eye(n_free)[:, :3]))
-    with np.load(path, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files}
-    meta = json.loads(str(arrays.pop("meta")))
+    _, meta, arrays = _saved(coarse_cfg, tmp_path)
     bad = tmp_path / "bad.npz"
     if kind == "pickle":
         bad.write_bytes(pickle.dumps({"meta": meta, **arrays}))
