@@ -53,4 +53,4 @@ def pk2(energy, c, N):
     instructions; measured in fullfe/ENGINE.md, Speed)."""
     v = tuple(c[i] for i in range(6))
     dW = jax.grad(lambda *x: energy(*invariants(x, N)), argnums=tuple(range(6)))(*v)
-    return VOIGT_SCALE * jnp.stack(dW)
+    return jnp.asarray(VOIGT_SCALE, dW[0].dtype) * jnp.stack(dW)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 VOIGT = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
-VOIGT_SCALE = jnp.array([2.0, 2.0, 2.0, 1.0, 1.0, 1.0])
+VOIGT_SCALE = (2.0, 2.0, 2.0, 1.0, 1.0, 1.0)  # Python floats: the stress keeps c's precision
 
 
 def to_voigt(A):

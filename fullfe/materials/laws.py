@@ -28,7 +28,7 @@ from fullfe.materials.fibre import fibre_pk2
 from fullfe.materials.kinematics import fibre_invariant
 from fullfe.materials.prony import prony_factors, prony_update
 
-_NONE = jnp.array([1.0, 0.0, 0.0])  # a placeholder fibre direction for laws without I4
+_NONE = (1.0, 0.0, 0.0)  # a placeholder fibre direction for laws without I4
 
 
 class FibreParams(NamedTuple):

@@ -6,7 +6,8 @@ one profile (serial, this process); the reduced model's online time for the same
 of the what-if family (``random:seed=N``) in one call, and how many converged; the first
 call in a new process (start-up, loading the compiled program, the solve); a warm
 ``pennate query`` (a new process). It prints the table with the ratios and the targets,
-then where a step's time goes and the floor that puts under a profile (:mod:`rom.bench.costs`).
+then where a step's time goes and the floor that puts under a profile (:mod:`rom.bench.costs`),
+and the online stage in single precision beside double (:mod:`rom.bench.precision`).
 With ``validate``, also the trust on the validation set (:mod:`rom.training.validate`).
 """
 
@@ -24,6 +25,7 @@ from fullfe.base.layout import rom_file
 from fullfe.muscle.model import MuscleModel
 from fullfe.muscle.profiles import get_profile
 from rom.bench.costs import print_costs, step_costs
+from rom.bench.precision import compare_precision, print_precision
 from rom.reduced.model import activation_history
 from rom.reduction.io import load_reductor
 from rom.reduction.snapshots import fe_snapshots
@@ -31,6 +33,9 @@ from rom.training.greedy import validation_specs
 from rom.training.pipeline import TIMED_PROFILE
 
 log = logging.getLogger(__name__)
+
+PRECISION_PROFILES = (TIMED_PROFILE, "NL10_A1.0", "random:seed=3")
+"""Where single precision is measured against double."""
 
 FIRST_CALL = ("import time; t0 = time.perf_counter(); from fullfe import "
               "enable_compilation_cache; enable_compilation_cache(); from rom.reduction.io import "
@@ -93,6 +98,8 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
         res.update(_processes(path, out, fe_s, table))
     res["costs"] = step_costs(model, name)
     print_costs(res["costs"], fe_s, rom_s)
+    res["precision"] = compare_precision(model, PRECISION_PROFILES)
+    print_precision(res["precision"])
     if validate:
         from rom.training.validate import validate as run_validation
 

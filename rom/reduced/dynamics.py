@@ -161,7 +161,9 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         load = a if length is None else (a, length(s.t + h))
         first = s.carry.first
         hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
-        guess = jnp.where(s.retry, s.carry.q, predict(s.carry, hp, a, ctl))
+        # the start's increments are zero: its guess is q (the predictor's products of
+        # SLOW-long steps would overflow in single precision)
+        guess = jnp.where(s.retry | first, s.carry.q, predict(s.carry, hp, a, ctl))
         q, fac, parts, n, nt, ok = newton.robust(op, guess, _frozen(op, s.states, hp), load,
                                                  ctl, s.carry.factors, s.retry | first)
         new_st, force, fields = accept(op, s.states, q, parts, hp, load)
@@ -177,7 +179,7 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
                     s.evaluations + n, s.tangents + nt, cuts, ~ok & ~s.retry & ~first,
                     halve & ((cuts > ctl.max_cutbacks) | first))
 
-    out = jax.lax.while_loop(cond, newton.guarded(cond, body), init)
+    out = jax.lax.while_loop(cond, body, init)
     return (out.carry, out.states, out.force, out.fields, (out.evaluations, out.tangents),
             out.cuts, ~out.failed)
 
@@ -197,7 +199,7 @@ def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
 def rest(op, a0) -> tuple[Carry, States]:
     """Before the first instant: ``q = 0``, the states history-free there, and the carry of
     a step that is the start (``first``), at the activation ``a0``."""
-    q0 = jnp.zeros(op.n_modes)
+    q0 = jnp.zeros(op.n_modes, op.newton[0].G.dtype)
     zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
     carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
                   Factors.none(q0.size, q0.dtype), jnp.ones((), bool))

@@ -165,19 +165,9 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
                    failed=((n >= ctl.max_iter) | (halvings > ctl.max_halvings)
                            | (sane & (rn > DIVERGENCE * c.rmin))))
 
-    out = jax.lax.while_loop(cond, guarded(cond, body), it)
+    # under vmap, JAX's while_loop itself leaves a member whose cond is false unchanged
+    out = jax.lax.while_loop(cond, body, it)
     return out.q, out.factors, out.parts, out.evaluations, out.tangents, out.done
-
-
-def guarded(cond, body):
-    """``body`` that leaves a finished member unchanged: under ``vmap`` a ``while_loop`` runs
-    until every member's ``cond`` is false, applying the body to those already done."""
-    def run(c):
-        new = body(c)
-        go = cond(c)
-        return jax.tree.map(lambda n, o: jnp.where(go, n, o), new, c)
-
-    return run
 
 
 def fixed(op, q0, frozen, a, ctl: NewtonControl):

@@ -103,6 +103,15 @@ class CubatureOperator(eqx.Module):
         return sum(p.size for p in self.newton)
 
 
+def cast(op: CubatureOperator, dtype) -> CubatureOperator:
+    """``op`` with every floating-point array (operators, weights, the materials' constants)
+    in ``dtype``: an online stage in that precision (the offline stage stays float64)."""
+    def one(x):
+        return x.astype(dtype) if eqx.is_array(x) and jnp.issubdtype(x.dtype, jnp.floating) \
+            else x
+    return jax.tree.map(one, op)
+
+
 def point_f(pts: Points, q, dL=None):
     """``f`` (P, 8) at the points at reduced coordinates ``q`` (one matrix-vector product;
     an indicator set's extra modes at zero), with the grip moved by ``dL`` (cm; None: not
@@ -210,13 +219,13 @@ def residual_tangent(op: CubatureOperator, q, frozen, a):
     return R * op.thickness, K * op.thickness, tuple(parts), jmin
 
 
-def _point_shapes(material, frozen, a):
+def _point_shapes(material, frozen, a, dtype):
     """The shapes of one point's ``(S, S_vol, parts)``, traced for that point alone (the
     solver's loops need zeros of them: tracing a whole residual for its shapes was a large
     part of the compilation time)."""
     one = jax.tree.map(lambda x: x[0], frozen)
     a = loads(a)[0]
-    return jax.eval_shape(lambda: point_frozen_stress(material, jnp.ones(3), one, a)[1])
+    return jax.eval_shape(lambda: point_frozen_stress(material, jnp.ones(3, dtype), one, a)[1])
 
 
 def _zeros(shapes, n: int):
@@ -225,7 +234,8 @@ def _zeros(shapes, n: int):
 
 def parts_like(op: CubatureOperator, frozen, a) -> tuple:
     """Zeros in the structure of :func:`residual`'s parts (per group, leading axis P)."""
-    return tuple(_zeros(_point_shapes(m, fz, a)[2], p.size)
+    dtype = op.newton[0].G.dtype
+    return tuple(_zeros(_point_shapes(m, fz, a, dtype)[2], p.size)
                  for m, p, fz in zip(op.materials, op.newton, frozen, strict=True))
 
 
@@ -234,7 +244,7 @@ def outputs_like(op: CubatureOperator, roi_states, q):
     points, indicator residual))`` (:func:`outputs`, :func:`indicator_residual`)."""
     m = op.roi.size
     mat = op.materials[op.roi_group]
-    S, S_vol, _ = _point_shapes(mat, freeze(mat, roi_states, 1.0), 0.0)
+    S, S_vol, _ = _point_shapes(mat, freeze(mat, roi_states, 1.0), 0.0, q.dtype)
     n_ind = op.indicator[0].G.shape[-1] if op.indicator else 1
     fields = (jnp.zeros((m, 2, 2), q.dtype), _zeros(S, m), _zeros(S_vol, m))
     return jnp.zeros((), q.dtype), (fields, jnp.zeros(n_ind, q.dtype))

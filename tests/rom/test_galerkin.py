@@ -88,3 +88,44 @@ def test_the_lifting_of_the_grip_is_exact_in_the_full_rank_limit(coarse_cfg):
     flat = GalerkinReductor(fom, np.eye(n_free)[:, :4]).reduce()
     with pytest.raises(ValueError, match="no lifting of the grip"):
         flat.solve(PROFILE, length=shortening)
+
+
+def test_a_single_precision_operator_evaluates_in_single_precision(full_rank):
+    """rom.reduced.operator.cast: every array of the operator and the materials in float32,
+    so the residual and its tangent are float32 (nothing promotes them back), and equal the
+    float64 ones to single precision's round-off, away from equilibrium."""
+    import jax
+    import jax.numpy as jnp
+
+    from rom.reduced import operator as opr
+    from rom.reduced.pointwise import point_force
+
+    _, reductor, rom = full_rank
+    op64 = reductor.reduce(rate_lag=0.0).op
+    op32 = opr.cast(op64, jnp.float32)
+    q = rom.q[5]
+    out = {}
+    for op, dtype in ((op64, jnp.float64), (op32, jnp.float32)):
+        x = jnp.asarray(q, dtype)
+        states = opr.all_init_states(op, x)[0]
+        frozen = tuple(opr.freeze(m, s, jnp.asarray(0.01, dtype))
+                       for m, s in zip(op.materials, states, strict=True))
+        out[dtype] = opr.residual_tangent(op, x, frozen, jnp.asarray(0.9, dtype))
+    (R64, K64, *_), (R32, K32, *_) = out[jnp.float64], out[jnp.float32]
+    assert R32.dtype == K32.dtype == jnp.float32
+    assert np.linalg.norm(R64) > 1e-3  # away from equilibrium: a = 0.9 at a state of a = 0.3
+    # the residual is a sum of point forces; in float32 each carries the volumetric
+    # stress's round-off, K (J - 1) with J from F to float32's epsilon: K eps per unit
+    # stress, K / c10 = 4.5e4 times the deviatoric stresses' (rom/ROM.md, Speed)
+    x = jnp.asarray(q)
+    frozen = tuple(opr.freeze(m, s, 0.01) for m, s in
+                   zip(op64.materials, opr.all_init_states(op64, x)[0], strict=True))
+    terms = sum(jnp.abs(jnp.einsum("pk,pkr->pr", jax.vmap(
+        point_force, in_axes=(None, 0, 0, 0, None))(m, opr.point_f(p, x), p.weight, fz, 0.9)[0],
+        p.G)).sum(axis=0) for m, p, fz in zip(op64.materials, op64.newton, frozen, strict=True))
+    err = np.max(np.abs(R32 - R64) / (op64.thickness * np.asarray(terms)))
+    bulk = max(float(m.bulk) for m in op64.materials)
+    c10 = min(float(m.c[0]) for m in op64.materials)
+    eps = float(jnp.finfo(jnp.float32).eps)
+    assert 1e-6 < err < 10 * bulk * eps / c10, err  # measured 0.037 (bound 0.053)
+    assert np.abs(K32 - K64).max() < 1e-4 * np.abs(K64).max()  # measured 7.9e-7

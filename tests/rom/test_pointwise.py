@@ -65,3 +65,21 @@ def test_the_point_tangent_is_the_derivative_of_the_point_force():
     err = np.max(np.abs(A - fd)) / np.max(np.abs(A))
     assert err < 1e-8, err  # measured 1.1e-10
     assert np.max(np.abs(A)) > 0 and jmin > 0
+
+
+def test_the_closed_form_kinematic_derivatives_are_autodiffs():
+    """C-bar's Jacobian and the Hessian of w . C-bar (the tangent's geometric part) in closed
+    form equal jax.jacfwd and jax.hessian of cbar to round-off, at random finite
+    deformations with both determinants away from 1."""
+    from rom.reduced.pointwise import cbar_derivatives
+
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        f = jnp.asarray(IDENTITY) + 0.2 * jnp.asarray(rng.standard_normal(8))
+        w = jnp.asarray(rng.standard_normal(3))
+        c, dc, H = jax.jit(cbar_derivatives)(f, w)
+        want_H = jax.hessian(lambda x, w=w: jnp.dot(w, cbar(x)))(f)
+        np.testing.assert_allclose(c, cbar(f), rtol=1e-14)
+        np.testing.assert_allclose(dc, jax.jacfwd(cbar)(f), rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(H, want_H, rtol=1e-12, atol=1e-13 * np.abs(want_H).max())
+        assert np.abs(H).max() > 0.1
