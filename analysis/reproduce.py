@@ -21,8 +21,10 @@ from analysis.findings.claims import all_claims, write_claims
 from analysis.findings.correlations import correlation_table, write_correlations
 from analysis.findings.results import Result, load_all, load_folder
 from analysis.report.document import build_markdown, write_report
+from fullfe.base import clock
+from fullfe.base.clock import phase
 from fullfe.base.config import config_hash
-from fullfe.base.io import read_json
+from fullfe.base.io import read_json, write_csv
 from fullfe.base.layout import profile_folder, report_folder, rom_file, rom_folder
 from fullfe.muscle.model import build_model
 from fullfe.muscle.profiles import parse_profiles
@@ -83,17 +85,21 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
     if recorded:  # the configuration the results were computed with, not today's default
         cfg = recorded[0]
     log.info(f"analysing {len(results)} profile(s) -> {dest}")
-    corr = correlation_table(results.values())
-    write_correlations(corr, dest / "correlations.csv")
-    claims = all_claims(results)
-    write_claims(claims, dest / "claims.json")
+    with phase("report: correlations and claims"):
+        corr = correlation_table(results.values())
+        write_correlations(corr, dest / "correlations.csv")
+        claims = all_claims(results)
+        write_claims(claims, dest / "claims.json")
     paths = []
     if figures:
         from analysis.figures.paper import all_figures
 
-        paths = [p for p in all_figures(results, build_model(cfg), dest) if p.suffix == ".png"]
+        with phase("report: the paper's figures"):
+            paths = [p for p in all_figures(results, build_model(cfg), dest)
+                     if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
-    rom = rom_report(out, results, fe_hash, dest, figures=figures)
+    with phase("report: the reduced model's tables, figures and trust"):
+        rom = rom_report(out, results, fe_hash, dest, figures=figures)
     from analysis.report.infer import infer_section  # OUT/infer_study/, when that study ran here
     from analysis.report.nonisometric import nonisometric_section  # OUT/nonisometric/, likewise
     from analysis.report.study import study_section  # OUT/study/claims.csv, when a study ran here
@@ -133,8 +139,10 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
     to the log (stderr); the verdicts and headline numbers to stdout."""
     t0 = time.perf_counter()
     out = Path(out)
-    failures = run_sweep(parse_profiles(profiles, float(cfg["time"]["duration"])), cfg, out,
-                         jobs=jobs)
+    clock.reset()
+    with phase("FE sweep"):
+        failures = run_sweep(parse_profiles(profiles, float(cfg["time"]["duration"])), cfg,
+                             out, jobs=jobs)
     summary = None
     if rom and failures:
         log.warning(f"skipping the reduced model: {len(failures)} FE profile(s) failed")
@@ -146,7 +154,13 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
         summary = rom_stage(out, cfg, cv=cv, jobs=jobs)
     html = report(out, cfg, figures=figures)
     claims = json.loads((report_folder(out) / "claims.json").read_text())
-    print(f"done in {time.perf_counter() - t0:.0f} s. Report: {html}")
+    total = time.perf_counter() - t0
+    write_csv(report_folder(out) / "timings.csv", ["phase", "seconds", "share"],
+              [(n, f"{s:.1f}", f"{share:.3f}") for n, s, share in clock.table(total)])
+    print(f"done in {total:.0f} s. Report: {html}")
+    print("where the time went (report/timings.csv):")
+    for name, s, share in clock.table(total):
+        print(f"  {name:<56} {s:>7.0f} s {share:>5.0%}")
     for c in claims:
         print(f"  claim {c['number']}: {c['verdict']}")
     for line in rom_headline(summary):

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fullfe.base.clock import phase
 from fullfe.base.layout import profile_folder, rom_folder
 from fullfe.base.progress import Progress
 from fullfe.muscle.profiles import get_profile
@@ -152,7 +153,8 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
     pool = [s for s in candidate_specs(settings.greedy_candidates)]
     spent = 0
     while True:
-        reductor, meta = fit(fom, state.train, settings, quiet=True, cache=cache)
+        with phase("greedy: POD and cubature fits"):
+            reductor, meta = fit(fom, state.train, settings, quiet=True, cache=cache)
         reductor.error_model = error_model(state)
         reductor.envelope = meta["envelope"]
         if spent >= settings.greedy_budget or not pool:
@@ -238,7 +240,7 @@ def _screen(reductor, pool: list[str], label: str, state: GreedyState
     state.sizes, state.modes = point_sizes(model.op), model.n_modes
     log.info(f"{label}: {reductor.n_points} cubature points (per group padded to "
              f"{state.sizes[0]}; the indicator's {state.sizes[1]})")
-    with Progress(len(pool), label) as bar:
+    with Progress(len(pool), label) as bar, phase(f"{label.split()[0]}: screenings"):
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))
     return sols, {spec: _score(sol, reductor.error_model) for spec, sol in sols.items()}
@@ -251,8 +253,9 @@ def _fe_runs(fom, base: Path, picks: list[str], jobs: int | None, what: str) -> 
         return []
     T = float(fom.cfg["time"]["duration"])
     profiles = [get_profile(p, duration=T) for p in picks]
-    failures = run_sweep(profiles, fom.cfg, base, jobs=min(len(profiles), jobs or len(
-        os.sched_getaffinity(0))))
+    with phase(f"{what}: FE runs"):
+        failures = run_sweep(profiles, fom.cfg, base, jobs=min(len(profiles), jobs or len(
+            os.sched_getaffinity(0))))
     failed = {f["profile"]["name"] for f in failures}
     runs = []
     for spec, prof in zip(picks, profiles, strict=True):

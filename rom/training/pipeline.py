@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fullfe.base.clock import phase
 from fullfe.base.io import read_json, write_json
 from fullfe.base.layout import fe_folder, profile_folder, rom_file, rom_folder
 from fullfe.base.progress import Progress
@@ -94,9 +95,12 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) ->
         train_and_calibrate(fom, out, settings, snaps, path, key, jobs=jobs)
     model = load_reductor(path, fom).reduce()
     training = read_meta(path).get("greedy", {}).get("training", list(settings.training))
-    errors, first = _predict_all(out, model, snaps, training, path)
-    speed = _speed(out, fom, model, names, file_id(path), first)
-    cv_errors = _cross_validate(out, fom, snaps, settings, training) if cv else {}
+    with phase("reduced model: the FE profiles predicted"):
+        errors, first = _predict_all(out, model, snaps, training, path)
+    with phase("reduced model: timed against the FE"):
+        speed = _speed(out, fom, model, names, file_id(path), first)
+    with phase("cross-validation"):
+        cv_errors = _cross_validate(out, fom, snaps, settings, training) if cv else {}
     held = [n for n in names if n not in training]
     return {"held_out_worst": _worst(errors, held), "cv_worst": _worst(cv_errors, names)
             if cv_errors else None, "speedup": speed.get("speedup"), "rom": str(path)}

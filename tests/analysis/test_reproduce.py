@@ -17,6 +17,23 @@ def test_results_go_to_stdout(e2e):
     assert "Report:" in stdout and "claim 5:" in stdout and "held-out worst errors" in stdout
 
 
+def test_the_job_says_where_its_time_went(e2e):
+    """Each phase timed once, in report/timings.csv and on stdout; the shares add up to the
+    job's wall time (the remainder is 'everything else', never negative)."""
+    out, stdout = e2e
+    with open(out / "report" / "timings.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    names = [r["phase"] for r in rows]
+    for want in ("FE sweep", "reduced model: the FE profiles predicted", "cross-validation",
+                 "report: the paper's figures", "everything else"):
+        assert want in names and want in stdout
+    assert len(set(names)) == len(names)
+    shares = [float(r["share"]) for r in rows]
+    assert all(s >= 0 for s in shares) and abs(sum(shares) - 1) < 0.01
+    total = float(re.search(r"done in (\d+) s", stdout).group(1))
+    assert abs(sum(float(r["seconds"]) for r in rows) - total) <= 1.0
+
+
 def test_report_files(out):
     rep = out / "report"
     md = (rep / "report.md").read_text()
