@@ -4,7 +4,9 @@ The app keeps one reduced model warm (:class:`~analysis.explore.session.Session`
 of the activation history re-solves it and redraws: activation and force, the RoIs' p, ε1,
 γmax, εvol, the r_s table beside the paper's reading, the trust badge and a map of the
 belly. A history can be pinned to compare with the next, downloaded as CSV, and verified with
-the FE in a background process.
+the FE in a background process. A contraction with a length history (the Contraction box) is
+answered by the FE in that process, as ``pennate query --length`` is (the reduced model is
+trained on isometric contractions), and drawn with its work loop (force against length).
 
 The callbacks are plain functions of the session and the controls' values (``update_views``,
 ``update_map``, ``pin``, ``download``, ``verify_step``): :func:`build_app` only wires them to
@@ -29,21 +31,24 @@ from analysis.explore.controls import (
     SOURCES,
     default_profile,
     edit_rows,
+    length_from_control,
     point_rows,
     profile_from_controls,
     visibility,
 )
 from analysis.explore.fieldmap import belly_map, colour_range
 from analysis.explore.layout import CSS, page_layout
-from analysis.explore.session import MAP_QUANTITIES, Entry, Session
+from analysis.explore.session import MAP_QUANTITIES, Entry, FEAnswer, Session
 from analysis.explore.verify import start_verify
 from analysis.explore.views import (
     badge,
     correlation_rows,
     correlation_table,
     errors_view,
+    fe_badge,
     history_csv,
     history_data,
+    loop_figure,
     roi_figure,
     time_figure,
 )
@@ -51,7 +56,8 @@ from fullfe.base import layout
 from rom.estimate.errors import TARGETS, output_errors, summary
 
 log = logging.getLogger(__name__)
-MAIN_OUTPUTS = ("error", "time_fig", "roi_fig", "table", "badge", "timing", "current")
+MAIN_OUTPUTS = ("error", "time_fig", "roi_fig", "table", "badge", "timing", "current",
+                "loop_fig", "poll")
 
 
 def _params(ids: Sequence[dict], values: Sequence) -> dict[str, dict[str, float]]:
@@ -64,13 +70,18 @@ def _params(ids: Sequence[dict], values: Sequence) -> dict[str, dict[str, float]
 def update_views(session: Session, source: str, preset: str, family: str,
                  param_ids: Sequence[dict], param_values: Sequence, seed, ts: Sequence,
                  As: Sequence, quantity: str, rois: Sequence[str], pinned: dict | None = None,
-                 fe: dict | None = None) -> dict:
+                 fe: dict | None = None, length: str | None = None) -> dict:
     """The main callback: controls in, every view of the history out (keys
-    :data:`MAIN_OUTPUTS`). Bad input: only ``error`` (the views keep the last good one)."""
+    :data:`MAIN_OUTPUTS`). Bad input: only ``error`` (the views keep the last good one).
+    ``length``: the contraction box (empty or 'isometric': the reduced model answers; a
+    length history: the FE, :func:`length_views`)."""
     t0 = time.perf_counter()
     try:
         profile = profile_from_controls(source, preset, family, _params(param_ids, param_values),
                                         seed, ts, As, session.duration)
+        moving = length_from_control(length, session.fom)
+        if not moving.isometric:
+            return length_views(session, profile, moving, quantity, rois, pinned)
         cached = session.entry(session.key(profile)) is not None
         entry = session.solve(profile)
     except ValueError as err:
@@ -82,8 +93,33 @@ def update_views(session: Session, source: str, preset: str, family: str,
     if not cached:
         solve = f"{1e3 * (t1 - t0):.0f} ms (of which the ROM {1e3 * entry.solution.wall_s:.0f})"
     out["timing"] = f"{profile.name}: reduced solve {solve}, views {views_ms:.0f} ms"
+    out["loop_fig"] = loop_figure(None, None, profile.name)
     log.info(f"explore: {out['timing']}")
     return out
+
+
+def length_views(session: Session, profile, length, quantity: str, rois: Sequence[str],
+                 pinned: dict | None) -> dict:
+    """The views of a contraction with a length history: the FE's answer once it ran (the
+    reduced model is trained on isometric contractions only, so it has none); until then the
+    FE is started in the background (the verification's job) and the page polls it."""
+    key, name = session.length_key(profile, length), f"{profile.name}+{length.name}"
+    current = {"key": key, "name": name}
+    answer = session.fe_answer(key)
+    if answer is None:
+        with session.verify_lock:
+            job = session.job
+            if job is None or job.key != key:
+                session.close()  # one FE at a time
+                session.job = start_verify(session.fom.cfg, profile, key, length)
+        return {"error": "", "current": current, "badge": fe_badge(length.name),
+                "timing": f"{name}: the FE is running", "poll": False}
+    h = answer.history
+    return {"error": "", "current": current, "time_fig": time_figure(h, name, pinned),
+            "roi_fig": roi_figure(h, name, quantity, rois or [], pinned),
+            "table": correlation_table(correlation_rows(h, profile)),
+            "badge": fe_badge(length.name, answer.took_s), "timing": f"{name}: the FE's answer",
+            "loop_fig": loop_figure(answer.length_columns, h, name)}
 
 
 def history_views(entry: Entry, quantity: str, rois: Sequence[str], pinned: dict | None,
@@ -114,18 +150,18 @@ def update_map(session: Session, current: dict | None, time_s: float, quantity: 
 
 
 def pin(session: Session, current: dict | None) -> dict | None:
-    """The current history as JSON data, to draw beside the next ones."""
-    entry = session.entry((current or {}).get("key"))
-    return None if entry is None else history_data(entry.solution.history, current["name"])
+    """The current history (reduced or FE) as JSON data, to draw beside the next ones."""
+    h = session.history((current or {}).get("key"))
+    return None if h is None else history_data(h, current["name"])
 
 
 def download(session: Session, current: dict | None) -> dict | None:
-    """``dcc.Download`` data of the current history's CSV."""
-    entry = session.entry((current or {}).get("key"))
-    if entry is None:
+    """``dcc.Download`` data of the current history's CSV (reduced or FE)."""
+    h = session.history((current or {}).get("key"))
+    if h is None:
         return None
-    return {"content": history_csv(entry.solution.history),
-            "filename": f"{current['name']}.csv", "type": "text/csv"}
+    return {"content": history_csv(h), "filename": f"{current['name']}.csv",
+            "type": "text/csv"}
 
 
 def verify_step(session: Session, start: bool, current: dict | None) -> tuple:
@@ -138,7 +174,12 @@ def verify_step(session: Session, start: bool, current: dict | None) -> tuple:
 
 def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
     if start:
-        entry = session.entry((current or {}).get("key"))
+        key = (current or {}).get("key")
+        if session.fe_answer(key) is not None:
+            return True, "this contraction's answer is the FE's own", None
+        if session.job is not None and session.job.key == key and session.job.length:
+            return False, "this contraction's answer is the FE's own: it is running", None
+        entry = session.entry(key)
         if entry is None:
             return True, "no history to verify yet", None
         session.close()  # one FE at a time: a second request stops the first
@@ -155,6 +196,14 @@ def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         session.close()  # its process and folder too
         return True, html.Div(f"FE failed: {st.get('error')}", className="error"), None
     fe = job.history()
+    if job.length is not None:  # a length history: the FE's answer is the answer
+        took = time.perf_counter() - job.started
+        session.keep_fe_answer(FEAnswer(job.key, job.profile, job.length, fe,
+                                        job.length_columns(), took))
+        session.close()
+        name = f"{job.profile.name}+{job.length.name}"
+        return True, html.Div(f"FE of {name}: {took:.1f} s", className="timing"), {
+            **history_data(fe, name), "key": job.key}
     rom_h = session.solve(job.profile).solution.history
     errors = summary(output_errors(rom_h, fe))
     took = time.perf_counter() - job.started
@@ -212,20 +261,24 @@ PARAM = {"type": "param", "family": ALL, "key": ALL}
 MAIN_TARGETS = {"error": ("profile-error", "children"), "time_fig": ("time-graph", "figure"),
                 "roi_fig": ("roi-graph", "figure"), "table": ("rs-table", "children"),
                 "badge": ("badge", "children"), "timing": ("timing", "children"),
-                "current": ("current", "data")}
+                "current": ("current", "data"), "loop_fig": ("loop-graph", "figure"),
+                "poll": ("verify-poll", "disabled")}
 
 
 def _wire_views(app: Dash, session: Session) -> None:
-    @app.callback([Output(*MAIN_TARGETS[k]) for k in MAIN_OUTPUTS],
+    @app.callback([Output(*MAIN_TARGETS[k], allow_duplicate=k == "poll")
+                   for k in MAIN_OUTPUTS],
                   [Input("source", "value"), Input("preset", "value"), Input("family", "value"),
                    Input(PARAM, "value"), Input("seed", "value"),
                    Input({"type": "pt-t", "row": ALL}, "value"),
                    Input({"type": "pt-a", "row": ALL}, "value"), Input("quantity", "value"),
-                   Input("rois", "value"), Input("pinned", "data"), Input("fe", "data")],
-                  [State(PARAM, "id")])
-    def _main(source, preset, family, values, seed, ts, As, quantity, rois, pinned, fe, ids):
+                   Input("rois", "value"), Input("pinned", "data"), Input("fe", "data"),
+                   Input("length", "value")],
+                  [State(PARAM, "id")], prevent_initial_call="initial_duplicate")
+    def _main(source, preset, family, values, seed, ts, As, quantity, rois, pinned, fe,
+              length, ids):
         out = update_views(session, source, preset, family, ids, values, seed, ts, As,
-                           quantity, rois, pinned, fe)
+                           quantity, rois, pinned, fe, length)
         return tuple(out.get(k, no_update) for k in MAIN_OUTPUTS)
 
     @app.callback([Output(f"box-{s}", "style") for s in SOURCES]

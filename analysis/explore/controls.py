@@ -3,8 +3,10 @@ function that turns their values into a :class:`~fullfe.muscle.profiles.Profile`
 
 A history comes from one of four sources: a Table-4 preset, a what-if family of
 :mod:`fullfe.muscle.families` with a slider per parameter, ``random:seed=N``, or a free-form table
-of (t, a) points. Every bad value is a :class:`ValueError` whose message the app shows next to
-the control; nothing here raises anything else for user input.
+of (t, a) points. The contraction is isometric unless a length history of
+:mod:`fullfe.muscle.lengths` is typed (a family spec; files are for ``pennate fe`` and
+``pennate query``). Every bad value is a :class:`ValueError` whose message the app shows next
+to the control; nothing here raises anything else for user input.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from collections.abc import Mapping, Sequence
 from dash import dcc, html
 
 from fullfe.muscle.families import FAMILIES, Param
+from fullfe.muscle.lengths import LengthHistory, check_length, get_length
 from fullfe.muscle.profiles import PROFILE_NAMES, Profile, get_profile
 
 SOURCES = {"preset": "Table 4", "family": "what-if family", "random": "random",
@@ -26,6 +29,9 @@ DEFAULTS = {"source": "family", "preset": "NL10_A0.5", "family": "rhr", "A0": 0.
 DEFAULT_POINTS = ((0.0, 0.0), (0.2, 0.5), (0.5, 0.5), (0.7, 0.2), (1.0, 0.2))
 """The free-form table's first rows, as fractions of the duration T."""
 MAX_POINTS = 24
+LENGTH_EXAMPLES = ("isometric", "ramp:v=-0.1,onset=0.5", "ramp:v=0.5,onset=0.5",
+                   "ramphold:dL=0.05", "sine:amp=0.05,f=2", "isotonic:load=0.5")
+"""Length histories the contraction box offers (any family spec may be typed)."""
 
 
 def family_spec(family: str, params: Mapping[str, float]) -> str:
@@ -112,6 +118,23 @@ def profile_from_controls(source: str, preset: str | None, family: str | None,
     raise ValueError(f"unknown source {source!r}; allowed: {', '.join(SOURCES)}")
 
 
+def length_from_control(text: str | None, fom) -> LengthHistory:
+    """The length history typed in the contraction box, checked against ``fom`` (its
+    duration and ``[length] max_change``); empty: isometric. A file path is refused here:
+    the page reads no files (``pennate fe --length FILE`` and ``pennate query`` take them)."""
+    text = (text or "").strip() or "isometric"
+    if text.lower().endswith(".csv"):
+        raise ValueError(f"contraction: {text!r} is a file; the explorer takes the families "
+                         f"({', '.join(LENGTH_EXAMPLES[1:])}); pennate fe --length and pennate "
+                         f"query --length take a CSV of t,dL")
+    duration = float(fom.cfg["time"]["duration"])
+    try:
+        length = get_length(text, duration)
+        return check_length(length, fom.geometry, fom.cfg)
+    except ValueError as err:
+        raise ValueError(f"contraction: {err}") from None
+
+
 def slider_step(family: str, key: str, p: Param) -> float:
     """The slider increment of a family parameter: whole numbers for counts, 0.01 else."""
     if family == "pulses" and key == "n":
@@ -165,6 +188,13 @@ def controls_layout(duration: float) -> html.Div:
         html.Div([html.Div(point_rows(rows), id="points"),
                   html.Button("+ row", id="add-row"), html.Button("− row", id="del-row")],
                  id="box-free"),
+        html.H4("Contraction"),
+        dcc.Input(id="length", type="text", value="isometric", debounce=True,
+                  list="length-examples", className="length"),
+        html.Datalist([html.Option(value=v) for v in LENGTH_EXAMPLES], id="length-examples"),
+        html.Div("the top tendon end's ΔL(t), cm (+ lengthening); not isometric: the FE "
+                 "answers (the reduced model is trained on isometric contractions)",
+                 className="timing"),
         html.Div(id="profile-error", className="error", role="alert"),
     ], className="controls")
 

@@ -51,6 +51,7 @@ def views_layout(duration: float, steps: int) -> html.Div:
                   dcc.Checklist(id="rois", options=list(ROI_NAMES), value=list(ROI_NAMES),
                                 inline=True)]),
         dcc.Graph(id="roi-graph", config={"displaylogo": False}),
+        dcc.Graph(id="loop-graph", config={"displaylogo": False}),
         html.Div([
             html.Div([html.H4("r_s(force, ·) per RoI, and the paper's reading"),
                       html.Div(id="rs-table")], className="rs"),

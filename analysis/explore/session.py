@@ -3,7 +3,9 @@
 One :class:`Session` per app. It loads the reduced model once, solves under a lock (the
 model's compiled solve is shared by the server's threads), keeps the last solutions by the
 hash of their profile, and computes a solution's element fields (for the belly map) only
-when they are first asked for.
+when they are first asked for. A contraction with a length history has no reduced answer:
+the FE's (:mod:`analysis.explore.verify`), once it ran, is kept by the hash of both
+histories (:class:`FEAnswer`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import numpy as np
 
 from analysis.explore.verify import VerifyJob
 from fullfe.base.layout import rom_file
+from fullfe.muscle.history import History
+from fullfe.muscle.lengths import LengthHistory
 from fullfe.muscle.profiles import Profile
 from fullfe.runs.run import profile_hash
 from rom.query import envelope_warnings
@@ -43,6 +47,19 @@ class Entry:
     u: np.ndarray | None = field(default=None, repr=False)
 
 
+@dataclass(eq=False)
+class FEAnswer:
+    """The FE's answer to a contraction with a length history: its history and
+    ``length.csv``'s columns."""
+
+    key: str
+    profile: Profile
+    length: LengthHistory
+    history: History
+    length_columns: dict[str, list[float]]
+    took_s: float  # the FE's wall time, start to answer
+
+
 class Session:
     """The reduced model of an app, its cache of solutions and the FE verification job."""
 
@@ -56,6 +73,7 @@ class Session:
         self.cache: OrderedDict[str, Entry] = OrderedDict()
         self.cache_size = cache_size
         self.job: VerifyJob | None = None
+        self.fe_answers: OrderedDict[str, FEAnswer] = OrderedDict()
         self.field_solves = 0  # how many times fields were computed (the cache's check)
 
     @classmethod
@@ -89,6 +107,26 @@ class Session:
     def entry(self, key: str | None) -> Entry | None:
         """The cached entry of ``key``, if it is still cached."""
         return self.cache.get(key) if key else None
+
+    @staticmethod
+    def length_key(profile: Profile, length: LengthHistory) -> str:
+        """The key of a contraction with a length history: both histories' hashes."""
+        return f"{profile_hash(profile)}+{profile_hash(length)}"
+
+    def fe_answer(self, key: str | None) -> FEAnswer | None:
+        """The FE's answer of ``key`` (:meth:`length_key`), if it ran and is still kept."""
+        return self.fe_answers.get(key) if key else None
+
+    def keep_fe_answer(self, answer: FEAnswer) -> None:
+        """Keep an FE answer (the last :attr:`cache_size` of them)."""
+        self.fe_answers[answer.key] = answer
+        while len(self.fe_answers) > self.cache_size:
+            self.fe_answers.popitem(last=False)
+
+    def history(self, key: str | None) -> History | None:
+        """The history of ``key``: the reduced solution's, or the FE answer's."""
+        entry, fe = self.entry(key), self.fe_answer(key)
+        return entry.solution.history if entry else (fe.history if fe else None)
 
     def fields(self, entry: Entry) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Nodal displacements (nt, n_nodes, 2) and belly element fields ``p``, ``e1``

@@ -90,6 +90,41 @@ def roi_figure(h: History, name: str, quantity: str, rois: Sequence[str],
     return {"data": data, "layout": layout}
 
 
+def loop_figure(length: Mapping | None, h: History | None, name: str) -> dict:
+    """The work loop: force against the complex's length (``length``: ``length.csv``'s
+    columns, None for an isometric contraction, where the length does not move and the
+    figure says so)."""
+    layout = {**BASE_LAYOUT, "height": 360,
+              "xaxis": {"title": {"text": "muscle-tendon length L (cm)"}},
+              "yaxis": {"title": {"text": "force (N)"}}}
+    if length is None or h is None:
+        return {"data": [], "layout": {**layout, "height": 120, "title": {
+            "text": "work loop: isometric, the length does not move (type a length history "
+                    "under Contraction)"}}}
+    L, F = np.asarray(length["mtc_length"]), np.asarray(h.force)
+    work = float(np.sum(0.5 * (F[1:] + F[:-1]) * -np.diff(L)))  # N cm, done by the muscle
+    data = [_line(L, F, "force", "current", "#000"),
+            {"type": "scatter", "mode": "markers", "x": _values(L[:1]), "y": _values(F[:1]),
+             "name": "start", "marker": {"color": "#198754", "size": 9}}]
+    return {"data": data, "layout": {**layout, "title": {
+        "text": f"{name}: work loop (net work done by the muscle {10 * work:+.3g} mJ)"}}}
+
+
+def fe_badge(length_name: str, took_s: float | None = None) -> html.Div:
+    """The badge of an FE answer (a length history has no reduced one), or of one still
+    running (``took_s`` None)."""
+    if took_s is None:
+        head, colour = "the FE is running", "#6c757d"
+        line = "the curves appear when it is done (progress below the Verify button)"
+    else:
+        head, colour = "FE answer", "#0d6efd"
+        line = f"the full model, {took_s:.1f} s"
+    return html.Div([html.Span(head, className="badge", style={"background": colour}),
+                     html.Div(f"contraction {length_name}: the reduced model is trained on "
+                              f"isometric contractions only", className="badge-line"),
+                     html.Div(line, className="badge-line")], id="trust")
+
+
 def history_data(h: History, name: str) -> dict:
     """A history as JSON data (what the page keeps for a pinned history or the FE's)."""
     return {"name": name, "columns": {c: _values(h[c]) for c in COLUMNS}}

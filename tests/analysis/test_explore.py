@@ -84,7 +84,8 @@ def test_controls_give_profiles_and_clear_errors():
 
 def test_views_of_a_profile(session):
     out = update_views(session, *controls(A0=0.5, onset=0.3))
-    assert set(out) == set(MAIN_OUTPUTS) and out["error"] == ""
+    # every view but the polling switch (only a length history's FE starts it)
+    assert set(out) == set(MAIN_OUTPUTS) - {"poll"} and out["error"] == ""
     sol = session.solve(get_profile("step:A0=0.5,onset=0.3,rise=0.1")).solution
     force = next(t for t in out["time_fig"]["data"] if t["name"] == "force")
     assert np.allclose(force["y"], sol.history.force) and len(force["x"]) == sol.history.times.size
@@ -244,11 +245,11 @@ def _main_body(app, ts, As, source="free") -> dict:
               {"id": "quantity", "property": "value", "value": "p"},
               {"id": "rois", "property": "value", "value": list(ROI_NAMES)},
               {"id": "pinned", "property": "data", "value": None},
-              {"id": "fe", "property": "data", "value": None}]
-    outputs = [{"id": i, "property": p} for i, p in (
-        ("profile-error", "children"), ("time-graph", "figure"), ("roi-graph", "figure"),
-        ("rs-table", "children"), ("badge", "children"), ("timing", "children"),
-        ("current", "data"))]
+              {"id": "fe", "property": "data", "value": None},
+              {"id": "length", "property": "value", "value": "isometric"}]
+    # the callback's outputs as the page names them (a duplicate output carries a suffix)
+    outputs = [dict(zip(("id", "property"), o.rsplit(".", 1), strict=True))
+               for o in key.strip(".").split("...")]
     return {"output": key, "outputs": outputs, "inputs": inputs,
             "state": [values([(i, i) for i in PARAM_IDS], "id")],
             "changedPropIds": ['{"row":1,"type":"pt-a"}.value']}
@@ -364,7 +365,7 @@ def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatc
         def __init__(self, n):
             self.folder = tmp_path / f"verify-{n}"
             self.folder.mkdir()
-            self.alive, self.profile, self.key = True, None, None
+            self.alive, self.profile, self.key, self.length = True, None, None, None
 
         def stop(self):
             self.alive = False
@@ -375,7 +376,7 @@ def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatc
         def status(self):
             return {"state": "failed", "error": "stopped here"}
 
-    def slow_start(cfg, profile, key):
+    def slow_start(cfg, profile, key, length=None):
         time.sleep(0.3)  # spawning takes a while: two requests overlap
         job = Job(len(started))
         job.profile, job.key = profile, key
@@ -395,3 +396,47 @@ def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatc
     disabled, status, fe = verify_step(session, False, current)  # it failed: cleaned up
     assert disabled and fe is None and "FE failed" in str(status)
     assert session.job is None and not started[1].alive and not started[1].folder.exists()
+
+
+def test_a_length_history_is_answered_by_the_fe_with_its_work_loop(session):
+    """The Contraction box: a length history has no reduced answer, so the FE runs in the
+    background (the verification's job) and its answer is drawn, with the work loop; the
+    same force as the FE run in this process under the same history; bad boxes are
+    messages."""
+    from fullfe.muscle.lengths import get_length
+    from fullfe.runs.run import run_profile
+
+    args, spec = controls(source="preset"), "sine:amp=0.05,f=2"  # NL10_A0.5, a work loop
+    iso = update_views(session, *args, None, None, "isometric")
+    assert iso["loop_fig"]["data"] == [] and "isometric" in iso["loop_fig"]["layout"][
+        "title"]["text"]
+    out = update_views(session, *args, None, None, spec)
+    assert out["error"] == "" and out["poll"] is False and "time_fig" not in out
+    assert "the FE is running" in str(out["badge"])
+    current = out["current"]
+    t0 = time.time()
+    while True:
+        disabled, status, fe = verify_step(session, False, current)
+        if disabled or time.time() - t0 > 240:
+            break
+        time.sleep(0.5)
+    assert disabled and fe is not None and fe["key"] == current["key"], str(status)
+    out = update_views(session, *args, None, fe, spec)
+    assert "FE answer" in str(out["badge"]) and "isometric contractions only" in str(
+        out["badge"])
+    loop = out["loop_fig"]["data"][0]
+    L, F = np.array(loop["x"]), np.array(loop["y"])
+    assert abs((L.max() - L.min()) - 0.1) < 1e-9  # 2 x 0.05 cm
+    rec = {}
+    run_profile(session.fom, get_profile("NL10_A0.5"), recorder=rec,
+                length=get_length(spec, session.duration))
+    # through the job's timeseries.csv: 10 significant digits
+    np.testing.assert_allclose(F, rec["history"].force, rtol=1e-9, atol=1e-12)
+    assert np.ptp(F) > 0 and [t["meta"] for t in out["time_fig"]["data"]].count("fe") == 0
+    assert download(session, current)["content"].startswith("t,")
+    assert pin(session, current)["name"].endswith("+" + get_length(spec).name)
+    assert verify_step(session, True, current)[1] == "this contraction's answer is the FE's own"
+    for bad, says in (("sine:amp=5,f=2", "contraction"), ("mine.csv", "is a file"),
+                      ("sine:amp=x", "contraction")):
+        err = update_views(session, *args, None, None, bad)
+        assert list(err) == ["error"] and says in err["error"], err

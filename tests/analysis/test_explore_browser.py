@@ -7,6 +7,7 @@ logs the times of ten changes (``-o log_cli=true --log-cli-level=INFO`` shows th
 ``PENNATE_EXPLORE_MAP=hide`` hides the belly map first.
 """
 
+import json
 import logging
 import os
 import statistics
@@ -122,3 +123,34 @@ def test_slider_redraws_force_and_bad_input_is_inline(driver, url, tmp_path):
     cell.send_keys("0.3" + Keys.ENTER)
     WebDriverWait(driver, 60).until(lambda d: error.text == "")
     assert driver.execute_script(FORCE) != good
+
+
+LOOP = ("var g = document.querySelector('#loop-graph .js-plotly-plot');"
+        "if (!g || !g.data || !g.data.length) return null; return JSON.stringify(g.data[0].x);")
+
+
+def test_a_length_history_runs_the_fe_and_draws_its_work_loop(driver, url, tmp_path):
+    """Typing a work loop in the Contraction box: the FE runs in the background, the badge
+    says so, and the work loop (force against the complex's length) is drawn when it is done;
+    a bad box is an inline message."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    driver.get(url)
+    WebDriverWait(driver, 60).until(lambda d: d.execute_script(FORCE))
+    assert driver.execute_script(LOOP) is None  # isometric: no loop
+    box = driver.find_element(By.ID, "length")
+    box.clear()
+    box.send_keys("sine:amp=5,f=2" + Keys.ENTER)
+    error = driver.find_element(By.ID, "profile-error")
+    WebDriverWait(driver, 30).until(lambda d: "contraction" in error.text)
+    box.clear()
+    box.send_keys("sine:amp=0.05,f=2" + Keys.ENTER)
+    WebDriverWait(driver, 30).until(lambda d: "FE is running" in d.find_element(
+        By.ID, "badge").text)
+    WebDriverWait(driver, 240).until(lambda d: d.execute_script(LOOP))
+    assert "FE answer" in driver.find_element(By.ID, "badge").text and error.text == ""
+    L = [float(x) for x in json.loads(driver.execute_script(LOOP))]
+    assert abs(max(L) - min(L) - 0.1) < 1e-6  # the work loop's 2 x 0.05 cm
+    driver.save_screenshot(str(tmp_path / "explore-work-loop.png"))
