@@ -31,7 +31,8 @@ def test_the_job_says_where_its_time_went(e2e):
     shares = [float(r["share"]) for r in rows]
     assert all(s >= 0 for s in shares) and abs(sum(shares) - 1) < 0.01
     total = float(re.search(r"done in (\d+) s", stdout).group(1))
-    assert abs(sum(float(r["seconds"]) for r in rows) - total) <= 1.0
+    # the CSV's tenths (0.05 each) and stdout's whole seconds (0.5) round
+    assert abs(sum(float(r["seconds"]) for r in rows) - total) <= 0.05 * len(rows) + 0.5
 
 
 def test_report_files(out):
