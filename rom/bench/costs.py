@@ -97,9 +97,11 @@ def print_costs(c: dict, fe_s: float, solve_s: float) -> None:
     outside = 1e3 * solve_s - c["pieces_ms"]
     print(f"the solve: {c['evaluations']} Newton evaluations, {c['tangents']} of them with a "
           f"tangent, in at least {n} steps ({c['evaluations'] / n:.2f} evaluations and "
-          f"{c['tangents'] / n:.2f} tangents per step), {1e3 * solve_s:.0f} ms; the pieces "
-          f"{c['pieces_ms']:.0f} ms of it, outside them {outside:.0f} ms "
-          f"({100 * outside / (1e3 * solve_s):.0f} %)")
+          f"{c['tangents'] / n:.2f} tangents per step), {1e3 * solve_s:.0f} ms; "
+          + (f"the pieces {c['pieces_ms']:.0f} ms of it, outside them {outside:.0f} ms "
+             f"({100 * outside / (1e3 * solve_s):.0f} %)" if outside >= 0 else
+             f"the pieces, jitted alone, {c['pieces_ms']:.0f} ms: more than the whole solve, "
+             f"so this run measures nothing outside them (a profile of the solve does)"))
     print(f"floor at these points (one residual per step, the indicator, the outputs): "
           f"{c['floor_ms']:.0f} ms, at most {1e3 * fe_s / c['floor_ms']:.0f}x the FE's "
           f"{fe_s:.2f} s (target: >= 100x)", flush=True)

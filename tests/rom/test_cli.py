@@ -243,3 +243,18 @@ def test_a_small_validation_reports_no_misses_and_its_bounds(trained, tmp_path):
     for x, e in zip(em.X, 10.0 ** em.Y, strict=True):
         up = em.predict(x)[1]
         assert all(e[i] <= up[g] * (1 + 1e-9) for i, g in enumerate(("force", "strain", "p")))
+
+
+def test_the_cost_table_never_prints_a_negative_loop_share(capsys):
+    """Pieces jitted alone can cost more than inside the solve: then the bench says that it
+    measured nothing outside them instead of a negative share; else it prints the share."""
+    from rom.bench.costs import print_costs
+
+    c = {"profile": "x", "steps": 10, "evaluations": 20, "tangents": 10, "floor_ms": 50.0,
+         "pieces_ms": 300.0,
+         "pieces": {"residual": {"points": 1, "ms": 1.0, "mflop": 1.0, "mb": 1.0}}}
+    print_costs(c, fe_s=2.0, solve_s=0.25)
+    said = capsys.readouterr().out
+    assert "measures nothing outside them" in said and "-" not in said.split("ms;")[1]
+    print_costs(c, fe_s=2.0, solve_s=0.35)
+    assert "outside them 50 ms (14 %)" in capsys.readouterr().out
