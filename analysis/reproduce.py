@@ -155,11 +155,12 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
     html = report(out, cfg, figures=figures)
     claims = json.loads((report_folder(out) / "claims.json").read_text())
     total = time.perf_counter() - t0
+    phases = clock.table(total)
     write_csv(report_folder(out) / "timings.csv", ["phase", "seconds", "share"],
-              [(n, f"{s:.1f}", f"{share:.3f}") for n, s, share in clock.table(total)])
+              [(n, f"{s:.1f}", f"{share:.3f}") for n, s, share in phases])
     print(f"done in {total:.0f} s. Report: {html}")
     print("where the time went (report/timings.csv):")
-    for name, s, share in clock.table(total):
+    for name, s, share in phases:
         print(f"  {name:<56} {s:>7.0f} s {share:>5.0%}")
     for c in claims:
         print(f"  claim {c['number']}: {c['verdict']}")

@@ -53,6 +53,7 @@ from analysis.explore.views import (
     time_figure,
 )
 from fullfe.base import layout
+from fullfe.runs.run import run_name
 from rom.estimate.errors import TARGETS, output_errors, summary
 
 log = logging.getLogger(__name__)
@@ -103,7 +104,7 @@ def length_views(session: Session, profile, length, quantity: str, rois: Sequenc
     """The views of a contraction with a length history: the FE's answer once it ran (the
     reduced model is trained on isometric contractions only, so it has none); until then the
     FE is started in the background (the verification's job) and the page polls it."""
-    key, name = session.length_key(profile, length), f"{profile.name}+{length.name}"
+    key, name = session.length_key(profile, length), run_name(profile, length)
     current = {"key": key, "name": name}
     answer = session.fe_answer(key)
     if answer is None:
@@ -201,7 +202,7 @@ def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         session.keep_fe_answer(FEAnswer(job.key, job.profile, job.length, fe,
                                         job.length_columns(), took))
         session.close()
-        name = f"{job.profile.name}+{job.length.name}"
+        name = run_name(job.profile, job.length)
         return True, html.Div(f"FE of {name}: {took:.1f} s", className="timing"), {
             **history_data(fe, name), "key": job.key}
     rom_h = session.solve(job.profile).solution.history

@@ -24,11 +24,6 @@ def phase(name: str):
         _TOTALS[name] = _TOTALS.get(name, 0.0) + time.perf_counter() - t0
 
 
-def totals() -> dict[str, float]:
-    """Each phase's wall time (s) so far, in the order the phases first ran."""
-    return dict(_TOTALS)
-
-
 def reset() -> None:
     """Forget every phase (a new job in this process)."""
     _TOTALS.clear()

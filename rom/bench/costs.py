@@ -30,16 +30,22 @@ from rom.reduced import operator as opr
 from rom.reduced.model import activation_history
 
 
+def best_wall(f, repeat: int) -> float:
+    """The best wall time (s) of ``repeat`` calls of ``f()``."""
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def _cost(f, x, repeat: int) -> dict:
     """``{"ms", "mflop", "mb"}`` of the jitted ``f`` at ``x``: its best wall time of
     ``repeat``, XLA's count of its floating-point operations and of its bytes accessed."""
     f = jax.jit(f)
     jax.block_until_ready(f(x))
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(x))
-        best = min(best, time.perf_counter() - t0)
+    best = best_wall(lambda: jax.block_until_ready(f(x)), repeat)
     c = f.lower(x).compile().cost_analysis()
     c = (c[0] if isinstance(c, (list, tuple)) and c else c) or {}
     return {"ms": 1e3 * best, "mflop": float(c.get("flops", np.nan)) / 1e6,

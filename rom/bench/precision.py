@@ -12,12 +12,11 @@ answer, relative to the float64 answer's largest value.
 
 from __future__ import annotations
 
-import time
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rom.bench.costs import best_wall
 from rom.reduced import operator as opr
 from rom.reduced.dynamics import solve
 from rom.reduced.model import activation_history
@@ -27,12 +26,8 @@ FLOORS = {"ratol": 1e-6, "xatol": 1e-7}
 
 
 def _timed(args, ctl, repeat: int):
-    out = jax.block_until_ready(solve(*args, ctl))
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(solve(*args, ctl))
-        best = min(best, time.perf_counter() - t0)
+    out = jax.block_until_ready(solve(*args, ctl))  # compiles
+    best = best_wall(lambda: jax.block_until_ready(solve(*args, ctl)), repeat)
     return jax.tree.map(np.asarray, out), best
 
 

@@ -19,12 +19,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from fullfe.base.layout import rom_file
 from fullfe.muscle.model import MuscleModel
 from fullfe.muscle.profiles import get_profile
-from rom.bench.costs import print_costs, step_costs
+from rom.bench.costs import best_wall, print_costs, step_costs
 from rom.bench.precision import compare_precision, print_precision
 from rom.reduced.model import activation_history
 from rom.reduction.io import load_reductor
@@ -41,15 +39,6 @@ FIRST_CALL = ("import time; t0 = time.perf_counter(); from fullfe import "
               "enable_compilation_cache; enable_compilation_cache(); from rom.reduction.io import "
               "load_rom; m = load_rom({path!r}); s = m.solve_exported({name!r}); "
               "print(time.perf_counter() - t0)")
-
-
-def _best(f, repeat: int) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def _process(cmd: list[str]) -> float:
@@ -81,14 +70,14 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
     fe_snapshots(fom, name)  # compiles the FE kernels
     fe_s = min(fe_snapshots(fom, name).wall_s for _ in range(repeat))
     model.solve(name)  # compiles the reduced solve
-    rom_s = _best(lambda: model.solve(name), repeat)
+    rom_s = best_wall(lambda: model.solve(name), repeat)
     table, res = Table(), {"profile": name, "fe_s": fe_s, "rom_s": rom_s}
     table.row(f"FE, one profile ({name}, serial)", fe_s, 1.0)
     table.row("reduced, the same profile (after compilation)", rom_s, fe_s / rom_s, ">= 50")
     walls = {}
     for spec in validation_specs():
         a = activation_history(get_profile(spec), model.times)
-        walls[spec] = _best(lambda a=a: model.solve(a), 1)
+        walls[spec] = best_wall(lambda a=a: model.solve(a), 1)
     slow = max(walls, key=walls.get)
     res.update(slowest=slow, slowest_s=walls[slow])
     table.row(f"reduced, slowest validation history ({slow})", walls[slow],
