@@ -67,8 +67,9 @@ class Y(NamedTuple):
 class Carry(NamedTuple):
     """What a step carries to the next: the reduced coordinates now, the last two increments
     of the reduced coordinates, of the activation and of time (the predictor's data), the
-    activation now, the last tangent's LU factors (Newton's chord keeps them), and whether
-    the next step is the start."""
+    activation now, the last tangent's LU factors (Newton's chord keeps them), whether the
+    next step is the start, and the grip's ΔL now with its last two increments (zeros in an
+    isometric solve)."""
 
     q: jax.Array
     dq: jax.Array  # q_n - q_{n-1}
@@ -80,33 +81,73 @@ class Carry(NamedTuple):
     dt2: jax.Array
     factors: Factors
     first: jax.Array  # () True before the start (:func:`rest`): the next step is the start
+    L: jax.Array  # () ΔL_n
+    dL: jax.Array  # () ΔL_n - ΔL_{n-1}
+    dL2: jax.Array  # ()
 
-    def advanced(self, q, a, h, factors: Factors) -> Carry:
+    def advanced(self, q, a, h, factors: Factors, L=None) -> Carry:
+        L = self.L if L is None else L
         return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, factors,
-                     jnp.zeros((), bool))
+                     jnp.zeros((), bool), L, L - self.L, self.dL)
 
 
-def predict(c: Carry, h, a, ctl: NewtonControl):
+def predict(c: Carry, h, a, ctl: NewtonControl, x=None):
     r"""The initial guess of a step of length ``h`` to activation ``a``, of second order.
 
     ``'activation'``: the last two increments fitted as :math:`\Delta q = A\,\Delta a +
     B\,\Delta t` (two equations for the vectors A, B), which follows the activation when it
     turns or holds, then :math:`q + A\,(a - a_n) + B\,h`; where that fit is ill-conditioned
     (the activation's increments proportional to the steps', e.g. a linear ramp) the
-    ``'time'`` predictor: the second-order extrapolation in time (the full model's)."""
-    v1, v0 = c.dq / c.dt, c.dq2 / c.dt2
+    ``'time'`` predictor: the second-order extrapolation in time (the full model's).
+    ``x``: ``(x_n, its last two increments)`` of another quantity extrapolated the same way
+    (the grip's ΔL: what the guess of q assumes of it), else q."""
+    xn, dx, dx2 = (c.q, c.dq, c.dq2) if x is None else x
+    v1, v0 = dx / c.dt, dx2 / c.dt2
     acc = (v1 - v0) / (0.5 * (c.dt + c.dt2))
-    by_time = c.q + h * v1 + 0.5 * h * (c.dt + h) * acc  # v1 is the rate half a step back
+    by_time = xn + h * v1 + 0.5 * h * (c.dt + h) * acc  # v1 is the rate half a step back
     if ctl.predictor != "activation":
         return by_time
     det = c.da * c.dt2 - c.da2 * c.dt
     scale = jnp.maximum(jnp.abs(c.da), jnp.abs(c.da2)) * jnp.maximum(c.dt, c.dt2)
     good = jnp.abs(det) > 0.05 * scale
     safe = jnp.where(good, det, 1.0)
-    A = (c.dq * c.dt2 - c.dq2 * c.dt) / safe
-    B = (c.da * c.dq2 - c.da2 * c.dq) / safe
-    by_activation = c.q + A * (a - c.a) + B * h
+    A = (dx * c.dt2 - dx2 * c.dt) / safe
+    B = (c.da * dx2 - c.da2 * dx) / safe
+    by_activation = xn + A * (a - c.a) + B * h
     return jnp.where(good, by_activation, by_time)
+
+
+UNEXPLAINED = 1e-6
+"""A step's grip increment that the guess of q does not follow, as a fraction of the step's
+increment, above which the step starts with the consistent predictor
+(:func:`rom.reduced.newton.consistent`): at a ramp's onset, end or turn (the whole increment)
+and where the extrapolation of a curved ΔL(t) misses; not through a constant-velocity ramp,
+which the extrapolation follows to round-off."""
+
+
+def _guess(op, s, h, hp, a, frozen, ctl, length):
+    """The step's Newton guess, the factors it starts from and whether they are to be
+    evaluated afresh, and the evaluations it cost: the predictor's (``q`` at a retry and at
+    the start), then, under a length history, the consistent predictor where the grip's
+    increment is not what the predictor assumed of it."""
+    first, c = s.carry.first, s.carry
+    cold = s.retry | first
+    guess = jnp.where(cold, c.q, predict(c, hp, a, ctl))
+    if length is None:
+        return guess, c.factors, cold, 0, None
+    L1 = length(s.t + h)
+    Lg = jnp.where(cold, c.L, predict(c, hp, a, ctl, (c.L, c.dL, c.dL2)))
+    miss = jnp.abs(L1 - Lg) > UNEXPLAINED * jnp.abs(L1 - c.L)
+
+    def corrected(_):
+        q, fac, sane = newton.consistent(op, guess, frozen, a, Lg, L1)
+        return q, fac, cold & ~sane, jnp.array(1)
+
+    def kept(_):
+        return guess, c.factors, cold, jnp.array(0)
+
+    q, fac, fresh, n = jax.lax.cond(miss, corrected, kept, None)
+    return q, fac, fresh, n, L1
 
 
 def accept(op, st: States, q, parts, h, a):
@@ -163,11 +204,12 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
         # the start's increments are zero: its guess is q (the predictor's products of
         # SLOW-long steps would overflow in single precision)
-        guess = jnp.where(s.retry | first, s.carry.q, predict(s.carry, hp, a, ctl))
-        q, fac, parts, n, nt, ok = newton.robust(op, guess, _frozen(op, s.states, hp), load,
-                                                 ctl, s.carry.factors, s.retry | first)
+        frozen = _frozen(op, s.states, hp)
+        guess, fac0, fresh, n0, L1 = _guess(op, s, h, hp, a, frozen, ctl, length)
+        q, fac, parts, n, nt, ok = newton.robust(op, guess, frozen, load, ctl, fac0, fresh)
+        n, nt = n + n0, nt + n0
         new_st, force, fields = accept(op, s.states, q, parts, hp, load)
-        nc = s.carry.advanced(q, a, hp, fac)
+        nc = s.carry.advanced(q, a, hp, fac, L1)
         pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
         # as the full model: a failure from the extrapolated guess is retried once from the
         # last state, then the step is halved (the start, from rest, is neither)
@@ -189,11 +231,12 @@ def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
     """From ``t0`` to ``t1`` in one step of :func:`rom.reduced.newton.fixed` (no cut-back)."""
     h = t1 - t0
     a = activation(t1)
-    load = a if length is None else (a, length(t1))
+    L1 = None if length is None else length(t1)
+    load = a if length is None else (a, L1)
     q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h),
                                             load, ctl)
     new_st, force, fields = accept(op, st, q, parts, h, load)
-    return (c.advanced(q, a, h, fac), new_st, force, fields, (n, nt), jnp.array(0), ok)
+    return (c.advanced(q, a, h, fac, L1), new_st, force, fields, (n, nt), jnp.array(0), ok)
 
 
 def rest(op, a0) -> tuple[Carry, States]:
@@ -202,7 +245,7 @@ def rest(op, a0) -> tuple[Carry, States]:
     q0 = jnp.zeros(op.n_modes, op.newton[0].G.dtype)
     zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
     carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
-                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool))
+                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool), zero, zero, zero)
     return carry, States(*opr.all_init_states(op, q0))
 
 

@@ -170,6 +170,21 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
     return out.q, out.factors, out.parts, out.evaluations, out.tangents, out.done
 
 
+def consistent(op, q, frozen, a, L, L1):
+    r"""The full model's consistent predictor of a moving support, in the reduced space: one
+    Newton correction linearised at ``q`` with the grip at ``L``, to the grip at ``L1``,
+    :math:`K\,\delta q = -(R(q; L) + \partial R/\partial\Delta L\,(L_1 - L))`. Without it the
+    trial puts the whole grip increment into the elements next to the grip (the lifting moves
+    the grip's dofs alone), and at the onset of a fast lengthening it inverts them. Returns
+    ``(q + δq, factors, sane)`` (``q`` where the correction is not finite or ``q`` itself
+    inverts an element)."""
+    R, K, RL, _, jmin = opr.residual_tangent(op, q, frozen, (a, L), lift=True)
+    factors = Factors.of(K)
+    dq = -factors.solve(R + RL * (L1 - L))
+    sane = jnp.all(jnp.isfinite(dq)) & (jmin > 0)
+    return jnp.where(sane, q + dq, q), factors, sane
+
+
 def fixed(op, q0, frozen, a, ctl: NewtonControl):
     """``ctl.fixed_evaluations`` full Newton evaluations from ``q0`` (a tangent at each), the
     last only checking convergence; no ``while_loop``, no ``cond``. Returns ``(q, factors,

@@ -202,11 +202,14 @@ def residual(op: CubatureOperator, q, frozen, a):
     return R * op.thickness, tuple(parts), jmin
 
 
-def residual_tangent(op: CubatureOperator, q, frozen, a):
-    """Reduced residual (r,), tangent (r, r), the parts and the smallest J. The tangent's
-    projection is one matrix product: :math:`[G_p]^T [A_p G_p]` over all points."""
+def residual_tangent(op: CubatureOperator, q, frozen, a, lift: bool = False):
+    r"""Reduced residual (r,), tangent (r, r), the parts and the smallest J. The tangent's
+    projection is one matrix product: :math:`[G_p]^T [A_p G_p]` over all points. With
+    ``lift``, after the tangent also :math:`\partial R/\partial\Delta L` (r,) :math:`=
+    t\sum_p G_p^T A_p l_p` of the lifting's rows :math:`l_p` (the load's derivative that the
+    consistent predictor of a moving grip needs, :func:`rom.reduced.newton.consistent`)."""
     a, dL = loads(a)
-    R, K, parts, jmin = 0.0, 0.0, [], jnp.inf
+    R, K, RL, parts, jmin = 0.0, 0.0, 0.0, [], jnp.inf
     for mat, pts, fz in zip(op.materials, op.newton, frozen, strict=True):
         d, A, (_, _, pp), jm = jax.vmap(point_force_tangent, in_axes=_P)(
             mat, point_f(pts, q, dL), pts.weight, fz, a)
@@ -214,9 +217,13 @@ def residual_tangent(op: CubatureOperator, q, frozen, a):
         n = pts.G.shape[-1]
         Y = jnp.matmul(A, pts.G)  # (P, 8, r)
         K = K + pts.G.reshape(-1, n).T @ Y.reshape(-1, n)
+        if lift:
+            RL = RL + _project(pts, jnp.einsum("pij,pj->pi", A, pts.lift))
         parts.append(pp)
         jmin = jnp.minimum(jmin, jnp.min(jm))
-    return R * op.thickness, K * op.thickness, tuple(parts), jmin
+    out = (R * op.thickness, K * op.thickness)
+    return (*out, RL * op.thickness, tuple(parts), jmin) if lift else (*out, tuple(parts),
+                                                                        jmin)
 
 
 def _point_shapes(material, frozen, a, dtype):

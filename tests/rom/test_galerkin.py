@@ -65,7 +65,10 @@ def test_the_lifting_of_the_grip_is_exact_in_the_full_rank_limit(coarse_cfg):
     """A length history enters the reduced model through the lifting u = Φq + ΔL e_grip
     (issue 28's reduced model, its kernel): with every mode and point it is the FE under the
     same history; with ΔL = 0 it is the isometric solve, bit for bit; its answer is never
-    trusted (not trained on length histories); a model built without the lifting refuses."""
+    trusted by a model not trained on length histories; a model built without the lifting
+    refuses. The history is a lengthening ramp from rest at mid-contraction: at its onset the
+    reduced Newton starts from the full model's consistent predictor (without it the first
+    trial inverted the elements at the grip, and the step was cut back: 8e-4 off the FE)."""
     from fullfe.muscle.lengths import get_length
     from fullfe.runs.run import run_profile
 
@@ -74,20 +77,23 @@ def test_the_lifting_of_the_grip_is_exact_in_the_full_rank_limit(coarse_cfg):
     control = NewtonControl(xtol=1e-12)
     rom = GalerkinReductor(fom, np.eye(n_free), lifted=True).reduce(rate_lag=0.0,
                                                                      control=control)
-    shortening = get_length("ramp:v=-0.2")
+    lengthening = get_length("ramp:v=0.5,onset=0.5")
     rec = {}
-    run_profile(fom, get_profile(PROFILE), recorder=rec, length=shortening)
-    sol = rom.solve(PROFILE, length=shortening)
+    run_profile(fom, get_profile(PROFILE), recorder=rec, length=lengthening)
+    sol = rom.solve(PROFILE, length=lengthening)
     assert sol.all_converged and np.sum(sol.cutbacks) == 0
-    assert rel(sol.history.force, rec["history"].force) < 5e-9  # measured 6.5e-10
-    assert rel(sol.history["D_p"], rec["history"]["D_p"]) < 3e-8  # measured 5.6e-10
+    assert rel(sol.history.force, rec["history"].force) < 5e-9  # measured 7.0e-10
+    # the pressure is K times the small volume change: the FE's own residual tolerance
+    # (1e-9) shows in it most; measured 2.9e-8 (5.6e-10 on a shortening ramp), far below any
+    # truncation error of a reduced basis (1e-4 and more)
+    assert rel(sol.history["D_p"], rec["history"]["D_p"]) < 1e-7
     assert not sol.estimate.trusted and "length history" in sol.estimate.reasons[-1]
     still = rom.solve(PROFILE, length=np.zeros(rom.times.size))
     iso = rom.solve(PROFILE)
     assert np.array_equal(still.history.force, iso.history.force)
     flat = GalerkinReductor(fom, np.eye(n_free)[:, :4]).reduce()
     with pytest.raises(ValueError, match="no lifting of the grip"):
-        flat.solve(PROFILE, length=shortening)
+        flat.solve(PROFILE, length=lengthening)
 
 
 def test_a_single_precision_operator_evaluates_in_single_precision(full_rank):
@@ -134,3 +140,30 @@ def test_a_single_precision_operator_evaluates_in_single_precision(full_rank):
     # two states
     assert 100 * eps < err < 0.2, err
     assert np.abs(K32 - K64).max() < 1e-4 * np.abs(K64).max()  # measured 7.9e-7
+
+
+def test_the_grip_derivative_of_the_reduced_residual_is_its_jvp(coarse_cfg):
+    """The consistent predictor's ∂R/∂ΔL (``residual_tangent(..., lift=True)``, from the
+    points' tangents and the lifting's rows) equals the forward-mode derivative of the
+    residual in ΔL, at a deformed state with the grip moved."""
+    import jax
+    import jax.numpy as jnp
+
+    from rom.reduced import operator as opr
+
+    fom = build_model(coarse_cfg)
+    n_free = int((~fom.problem.constrained()).sum())
+    rng = np.random.default_rng(3)
+    basis = np.linalg.qr(rng.standard_normal((n_free, 12)))[0]
+    op = GalerkinReductor(fom, basis, lifted=True).reduce(rate_lag=0.0).op
+    q = jnp.asarray(0.02 * rng.standard_normal(12))
+    states = jax.jit(opr.all_init_states)(op, q)[0]
+    frozen = tuple(opr.freeze(m, z, jnp.asarray(0.01)) for m, z in
+                   zip(op.materials, states, strict=True))
+    a, L = jnp.asarray(0.6), jnp.asarray(0.03)
+    _, _, RL, _, jmin = jax.jit(opr.residual_tangent, static_argnames="lift")(
+        op, q, frozen, (a, L), lift=True)
+    _, jvp = jax.jit(lambda x: jax.jvp(lambda y: opr.residual(op, q, frozen, (a, y))[0],
+                                       (x,), (jnp.ones_like(x),)))(L)
+    assert float(jmin) > 0 and float(jnp.linalg.norm(jvp)) > 1.0  # a real derivative
+    assert rel(np.asarray(RL), np.asarray(jvp)) < 1e-12
