@@ -105,7 +105,8 @@ class _ActiveQR:
     """The thin QR of the active columns of ``M``, updated as the greedy adds one column
     (classical Gram-Schmidt, reorthogonalised once: O(m k) per column instead of a new
     factorisation, O(m k^2)), and downdated by Givens rotations when columns are dropped;
-    least squares by SVD where the active columns are (numerically) dependent."""
+    least squares by SVD where the active columns are (numerically) dependent, or more than
+    ``M`` has rows (the Gram's rank: then the QR's R is not square)."""
 
     DEPENDENT = 1e-10
 
@@ -157,7 +158,8 @@ class _ActiveQR:
             if new:
                 self._append(new[0])
         d = np.abs(np.diag(self.R))
-        if d.size and d.min() <= self.DEPENDENT * d.max():
+        wide = self.R.shape[0] < self.R.shape[1]  # more active columns than M has rows
+        if wide or (d.size and d.min() <= self.DEPENDENT * d.max()):
             return np.linalg.lstsq(self.M[:, idx], self.b, rcond=None)[0]
         z = solve_triangular(self.R, self.qb)
         pos = {j: i for i, j in enumerate(self.idx.tolist())}

@@ -186,6 +186,24 @@ def test_the_updated_qr_solves_as_a_new_least_squares_after_adds_and_drops():
         np.testing.assert_allclose(z, ref, rtol=1e-9, atol=1e-12)
 
 
+def test_the_qr_of_more_active_columns_than_the_gram_has_rank_solves_by_least_squares():
+    """When the active set outgrows the Gram's rank (M has as many rows as that rank), the
+    QR of its columns is wide: the solve is the minimum-norm least squares, as a fresh one
+    (it raised: a cubature fit of the model of length histories stopped there)."""
+    rng = np.random.default_rng(5)
+    M, b = rng.standard_normal((4, 9)), rng.standard_normal(4)
+    qr = _ActiveQR(M, b)
+    for idx in (np.arange(3), np.arange(6), np.array([0, 2, 4, 5, 7, 8])):  # 2 added: a new QR
+        z = qr.solve(idx)
+        np.testing.assert_allclose(z, np.linalg.lstsq(M[:, idx], b, rcond=None)[0],
+                                   rtol=1e-9, atol=1e-12)
+    qr = _ActiveQR(M, b)
+    for k in range(1, 7):  # one column at a time past the rank
+        z = qr.solve(np.arange(k))
+        np.testing.assert_allclose(M[:, :k] @ z, M[:, :k] @ np.linalg.lstsq(
+            M[:, :k], b, rcond=None)[0], rtol=1e-9, atol=1e-12)
+
+
 def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cfg):
     """Fitted on one history's three blocks, the weights reproduce the exact projection of
     the internal force at a training displacement for activations the history never had."""
