@@ -170,6 +170,13 @@ def _rom_train(args) -> int:
         settings = settings.replace(modes=args.modes)
     if args.tol is not None:  # as many modes as the tolerance keeps
         settings = settings.replace(modes=None, pod_rtol=args.tol)
+    if args.lengths:
+        from rom.training.lengths import summary_lines, train_lengths, validate_lengths
+
+        fom = build_model(cfg)
+        path = train_lengths(fom, args.from_, settings, jobs=args.jobs)
+        print("\n".join(summary_lines(path, validate_lengths(fom, args.from_, jobs=args.jobs))))
+        return 0
     train(build_model(cfg), args.from_, settings)
     return 0
 
@@ -186,14 +193,17 @@ def _query(args) -> int:
         raise ValueError("give --profile SPEC or --csv FILE")
     cfg = _config(args)
     if not get_length(args.length, float(cfg["time"]["duration"])).isometric:  # bad: status 2
-        if args.no_fallback:
+        from rom.training.lengths import lengths_file
+
+        model = Path(args.rom) if args.rom else lengths_file(args.out)
+        if args.no_fallback and not model.is_file():
             print(f"pennate query: no reduced answer, UNTRUSTED: {ISOMETRIC_ONLY} (drop "
                   f"--no-fallback to have it answer)", file=sys.stderr)
             return 1
         res = query_length(build_model(cfg), spec, args.length, Path(args.out),
-                           plot=args.plot)
+                           plot=args.plot, rom_file=model, fallback=not args.no_fallback)
         print("\n".join(res.lines()))
-        return 0
+        return 0 if res.trusted else 1
     rom_file = Path(args.rom) if args.rom else layout.rom_file(args.out)
     if not rom_file.is_file():
         raise ValueError(f"no reduced model at '{rom_file}': run `pennate rom train --from "
@@ -336,15 +346,24 @@ def build_parser() -> argparse.ArgumentParser:
                        help="number of POD modes (default: the config's [rom] modes)")
     group.add_argument("--tol", type=float, default=None, help="POD relative tolerance")
     tr.add_argument("--config", default=None, help="the configuration of the FE results")
+    tr.add_argument("--lengths", action="store_true",
+                    help="train the reduced model of length histories instead (its own FE "
+                         "runs under FROM/rom/lengths), and validate it on 20 held-out mixed "
+                         "histories")
+    tr.add_argument("--jobs", type=int, default=None,
+                    help="processes for the FE runs (default: the usable CPUs)")
     tr.set_defaults(func=_rom_train)
     q = sub.add_parser("query", help="one activation profile through the reduced model")
     src = q.add_mutually_exclusive_group()
     src.add_argument("--profile", default=None, help="a Table-4 name or a spec")
     src.add_argument("--csv", default=None, help="a CSV file of t,a")
     q.add_argument("--length", default=None,
-                   help="the top tendon end's length history (pennate fe --help); the reduced "
-                        "model answers isometric contractions only, so the FE answers this")
-    q.add_argument("--rom", default=None, help="reduced model file (default: OUT/rom/rom.npz)")
+                   help="the top tendon end's length history (pennate fe --help): answered "
+                        "by the reduced model of length histories (pennate rom train --lengths; "
+                        "default OUT/rom/lengths/rom.npz) where it trusts its answer, else by "
+                        "the FE")
+    q.add_argument("--rom", default=None, help="reduced model file (default: OUT/rom/rom.npz; "
+                                               "with --length, OUT/rom/lengths/rom.npz)")
     q.add_argument("--out", default="out", help="output folder (default: out)")
     q.add_argument("--config", default=None, help="the configuration the ROM was trained on")
     q.add_argument("--plot", action="store_true", help="also write a PNG")

@@ -32,7 +32,7 @@ class QueryResult:
     its output folder and (with ``verify``) the errors against the FE."""
 
     profile: Profile
-    solution: ReducedSolution | None  # None: no reduced answer (a length history)
+    solution: ReducedSolution | None  # None: no reduced answer (a length history, no model)
     history: History
     source: str
     folder: Path
@@ -48,7 +48,7 @@ class QueryResult:
         """The answer in a few lines (what the CLI prints to stdout)."""
         h = self.history
         est = None if self.solution is None else self.solution.estimate
-        where = ("the FE (the reduced model answers isometric contractions only)"
+        where = ("the FE (no reduced model of length histories)"
                  if self.solution is None else
                  "the FE (the reduced answer was not trusted)" if self.source == "fe" else
                  "the reduced model" + ("" if self.trusted else ", UNTRUSTED"))
@@ -122,38 +122,65 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
     return QueryResult(profile, sol, history, source, folder, errors)
 
 
-ISOMETRIC_ONLY = ("the reduced model is trained on isometric contractions only: a length "
-                  "history needs the FE")
+ISOMETRIC_ONLY = ("no reduced model of length histories (`pennate rom train --lengths` trains "
+                  "one): the main job's is trained on isometric contractions only, so the FE "
+                  "answers a length history")
 
 
-def query_length(fom: MuscleModel, spec: str, length: str, out: Path,
-                 plot: bool = False) -> QueryResult:
-    """A query with a length history (:mod:`fullfe.muscle.lengths`): the reduced model has no
-    answer for one (:data:`ISOMETRIC_ONLY`), so the FE answers, and ``OUT/query/<profile>+
-    <length>/`` gets its ``timeseries.csv``, ``length.csv`` and ``meta.json`` (``source``:
-    ``'fe'``, and why)."""
+def query_length(fom: MuscleModel, spec: str, length: str, out: Path, plot: bool = False,
+                 rom_file: Path | None = None, fallback: bool = True) -> QueryResult:
+    """A query with a length history (:mod:`fullfe.muscle.lengths`), answered by the reduced
+    model of length histories at ``rom_file`` (default ``OUT/rom/lengths/rom.npz``,
+    :mod:`rom.training.lengths`) where it trusts its answer; else (no such model, or an
+    untrusted answer, with ``fallback``) by the FE under the same history. ``OUT/query/
+    <profile>+<length>/`` gets ``timeseries.csv``, ``length.csv`` and ``meta.json``
+    (``source``, why, the estimate)."""
     from fullfe.base.io import write_columns
-    from fullfe.muscle.lengths import get_length
-    from fullfe.runs.run import Recorder, run_name, run_profile
+    from fullfe.muscle.lengths import get_length, reference_length
+    from fullfe.runs.run import Recorder, length_columns, run_name, run_profile
+    from rom.training.lengths import lengths_file
 
     T = float(fom.cfg["time"]["duration"])
     profile = get_profile(spec, duration=T)
     moved = get_length(length, duration=T)
-    log.warning(f"warning: {ISOMETRIC_ONLY}; running the FE")
-    rec: dict = {}
-    run_profile(fom, profile, recorder=rec, length=moved)
-    recorder: Recorder = rec["recorder"]
+    path = Path(rom_file) if rom_file is not None else lengths_file(out)
+    sol, why = None, ISOMETRIC_ONLY
+    if path.is_file():
+        rom = load_reductor(path, fom).reduce()
+        sol = rom.solve(profile, length=moved)
+        est = sol.estimate
+        if sol.all_converged and est is not None and est.trusted:
+            why = None
+        else:
+            why = "the reduced answer is not trusted (" + ("; ".join(est.reasons) if est and
+                                                             est.reasons else "it did not "
+                                                             "converge") + ")"
     folder = Path(out) / "query" / run_name(profile, moved)
-    rec["history"].to_csv(folder / "timeseries.csv")
-    if recorder.length is not None:
-        write_columns(folder / "length.csv", *recorder.length_columns())
-    write_json(folder / "meta.json", {
-        "profile": {"name": profile.name, "family": profile.family, "A0": profile.A0},
-        "length": moved.spec, "source": "fe", "why": ISOMETRIC_ONLY})
-    log.info(f"wrote {folder / 'timeseries.csv'} (from the fe)")
+    if why is None or (sol is not None and not fallback):
+        history, source = sol.history, "rom"
+        L0 = reference_length(fom.geometry)
+        columns = length_columns(rom.times, moved(rom.times), L0, history)
+        log.info(f"the reduced model of length histories answers ({path})")
+    else:
+        log.warning(f"warning: {why}; running the FE")
+        rec: dict = {}
+        run_profile(fom, profile, recorder=rec, length=moved)
+        recorder: Recorder = rec["recorder"]
+        history, source = rec["history"], "fe"
+        columns = recorder.length_columns() if recorder.length is not None else None
+    history.to_csv(folder / "timeseries.csv")
+    if columns is not None:
+        write_columns(folder / "length.csv", *columns)
+    meta = {"profile": {"name": profile.name, "family": profile.family, "A0": profile.A0},
+            "length": moved.spec, "source": source, "why": why}
+    if sol is not None:
+        meta.update(converged=sol.all_converged, rom_wall_s=sol.wall_s,
+                    estimate=None if sol.estimate is None else sol.estimate.as_dict())
+    write_json(folder / "meta.json", meta)
+    log.info(f"wrote {folder / 'timeseries.csv'} (from the {source})")
     if plot:
-        log.info(f"wrote {plot_history(rec['history'], folder.name, folder / 'query.png', 'fe')}")
-    return QueryResult(profile, None, rec["history"], "fe", folder)
+        log.info(f"wrote {plot_history(history, folder.name, folder / 'query.png', source)}")
+    return QueryResult(profile, sol, history, source, folder)
 
 
 def query_meta(profile: Profile, sol: ReducedSolution, source: str, modes: int) -> dict:

@@ -5,8 +5,9 @@ of the activation history re-solves it and redraws: activation and force, the Ro
 γmax, εvol, the r_s table beside the paper's reading, the trust badge and a map of the
 belly. A history can be pinned to compare with the next, downloaded as CSV, and verified with
 the FE in a background process. A contraction with a length history (the Contraction box) is
-answered by the FE in that process, as ``pennate query --length`` is (the reduced model is
-trained on isometric contractions), and drawn with its work loop (force against length).
+answered as ``pennate query --length`` answers it: by the reduced model of length histories
+where one lies beside the main model and trusts its answer, else by the FE in that process;
+it is drawn with its work loop (force against length).
 
 The callbacks are plain functions of the session and the controls' values (``update_views``,
 ``update_map``, ``pin``, ``download``, ``verify_step``): :func:`build_app` only wires them to
@@ -82,7 +83,7 @@ def update_views(session: Session, source: str, preset: str, family: str,
                                         seed, ts, As, session.duration)
         moving = length_from_control(length, session.fom)
         if not moving.isometric:
-            return length_views(session, profile, moving, quantity, rois, pinned)
+            return length_views(session, profile, moving, quantity, rois, pinned, fe)
         cached = session.entry(session.key(profile)) is not None
         entry = session.solve(profile)
     except ValueError as err:
@@ -100,12 +101,24 @@ def update_views(session: Session, source: str, preset: str, family: str,
 
 
 def length_views(session: Session, profile, length, quantity: str, rois: Sequence[str],
-                 pinned: dict | None) -> dict:
-    """The views of a contraction with a length history: the FE's answer once it ran (the
-    reduced model is trained on isometric contractions only, so it has none); until then the
-    FE is started in the background (the verification's job) and the page polls it."""
+                 pinned: dict | None, fe: dict | None = None) -> dict:
+    """The views of a contraction with a length history: the reduced model of length
+    histories' answer where the session has that model and it trusts its answer; else the
+    FE's once it ran, started until then in the background (the verification's job) while
+    the page polls it."""
     key, name = session.length_key(profile, length), run_name(profile, length)
     current = {"key": key, "name": name}
+    t0 = time.perf_counter()
+    entry = session.solve_length(profile, length)
+    why = None if entry is None else _untrusted(entry.solution)
+    if entry is not None and why is None:
+        out = history_views(entry, quantity, rois, pinned, fe)
+        out["current"] = current
+        out["loop_fig"] = loop_figure(entry.length_columns(session.fom),
+                                      entry.solution.history, name)
+        out["timing"] = (f"{name}: the reduced model of length histories, "
+                         f"{1e3 * (time.perf_counter() - t0):.0f} ms")
+        return out
     answer = session.fe_answer(key)
     if answer is None:
         with session.verify_lock:
@@ -113,14 +126,25 @@ def length_views(session: Session, profile, length, quantity: str, rois: Sequenc
             if job is None or job.key != key:
                 session.close()  # one FE at a time
                 session.job = start_verify(session.fom.cfg, profile, key, length)
-        return {"error": "", "current": current, "badge": fe_badge(length.name),
+        return {"error": "", "current": current, "badge": fe_badge(length.name, why=why),
                 "timing": f"{name}: the FE is running", "poll": False}
     h = answer.history
     return {"error": "", "current": current, "time_fig": time_figure(h, name, pinned),
             "roi_fig": roi_figure(h, name, quantity, rois or [], pinned),
             "table": correlation_table(correlation_rows(h, profile)),
-            "badge": fe_badge(length.name, answer.took_s), "timing": f"{name}: the FE's answer",
+            "badge": fe_badge(length.name, answer.took_s, why),
+            "timing": f"{name}: the FE's answer",
             "loop_fig": loop_figure(answer.length_columns, h, name)}
+
+
+def _untrusted(sol) -> str | None:
+    """Why a reduced answer is not trusted (None: it is)."""
+    est = sol.estimate
+    if sol.all_converged and est is not None and est.trusted:
+        return None
+    if not sol.all_converged:
+        return "the reduced model did not converge"
+    return "; ".join(est.reasons) if est is not None and est.reasons else "no error estimate"
 
 
 def history_views(entry: Entry, quantity: str, rois: Sequence[str], pinned: dict | None,
@@ -184,7 +208,7 @@ def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         if entry is None:
             return True, "no history to verify yet", None
         session.close()  # one FE at a time: a second request stops the first
-        session.job = start_verify(session.fom.cfg, entry.profile, entry.key)
+        session.job = start_verify(session.fom.cfg, entry.profile, entry.key, entry.length)
         return False, _progress(0, 1, entry.profile.name, "starting the FE"), None
     job = session.job
     if job is None:
@@ -197,7 +221,8 @@ def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         session.close()  # its process and folder too
         return True, html.Div(f"FE failed: {st.get('error')}", className="error"), None
     fe = job.history()
-    if job.length is not None:  # a length history: the FE's answer is the answer
+    reduced = session.entry(job.key)  # a reduced answer to a length history is verified
+    if job.length is not None and reduced is None:  # else the FE's answer is the answer
         took = time.perf_counter() - job.started
         session.keep_fe_answer(FEAnswer(job.key, job.profile, job.length, fe,
                                         job.length_columns(), took))
@@ -205,13 +230,14 @@ def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         name = run_name(job.profile, job.length)
         return True, html.Div(f"FE of {name}: {took:.1f} s", className="timing"), {
             **history_data(fe, name), "key": job.key}
-    rom_h = session.solve(job.profile).solution.history
+    rom_h = (reduced or session.solve(job.profile)).solution.history
     errors = summary(output_errors(rom_h, fe))
     took = time.perf_counter() - job.started
     session.close()
+    name = run_name(job.profile, job.length)
     view = html.Div([errors_view(errors, TARGETS),
-                     html.Div(f"FE of {job.profile.name}: {took:.1f} s", className="timing")])
-    return True, view, {**history_data(fe, job.profile.name), "key": job.key}
+                     html.Div(f"FE of {name}: {took:.1f} s", className="timing")])
+    return True, view, {**history_data(fe, name), "key": job.key}
 
 
 def _progress(k: int, n: int, name: str, state: str) -> html.Div:

@@ -3,8 +3,10 @@
 One :class:`Session` per app. It loads the reduced model once, solves under a lock (the
 model's compiled solve is shared by the server's threads), keeps the last solutions by the
 hash of their profile, and computes a solution's element fields (for the belly map) only
-when they are first asked for. A contraction with a length history has no reduced answer:
-the FE's (:mod:`analysis.explore.verify`), once it ran, is kept by the hash of both
+when they are first asked for. A contraction with a length history is answered by the
+reduced model of length histories where there is one beside the main model
+(``rom/lengths/rom.npz``, :mod:`rom.training.lengths`) and it trusts its answer; else by the
+FE's (:mod:`analysis.explore.verify`), which, once it ran, is kept by the hash of both
 histories (:class:`FEAnswer`).
 """
 
@@ -22,9 +24,9 @@ import numpy as np
 from analysis.explore.verify import VerifyJob
 from fullfe.base.layout import rom_file
 from fullfe.muscle.history import History
-from fullfe.muscle.lengths import LengthHistory
+from fullfe.muscle.lengths import LengthHistory, reference_length
 from fullfe.muscle.profiles import Profile
-from fullfe.runs.run import profile_hash
+from fullfe.runs.run import length_columns, profile_hash
 from rom.query import envelope_warnings
 from rom.reduced.fields import element_fields
 from rom.reduced.model import ReducedModel, ReducedSolution
@@ -45,6 +47,18 @@ class Entry:
     solve_s: float  # the session's solve, activation sampling and checks included
     fields: dict[str, np.ndarray] | None = field(default=None, repr=False)
     u: np.ndarray | None = field(default=None, repr=False)
+    length: LengthHistory | None = None  # the grip's history (None: isometric)
+    model: ReducedModel | None = field(default=None, repr=False)  # None: the session's
+
+    def length_columns(self, fom) -> dict[str, list[float]] | None:
+        """``length.csv``'s columns of a reduced answer under a length history (None:
+        isometric)."""
+        if self.length is None:
+            return None
+        h = self.solution.history
+        header, cols = length_columns(h.times, self.length(h.times),
+                                      reference_length(fom.geometry), h)
+        return dict(zip(header, (c.tolist() for c in cols), strict=True))
 
 
 @dataclass(eq=False)
@@ -63,8 +77,10 @@ class FEAnswer:
 class Session:
     """The reduced model of an app, its cache of solutions and the FE verification job."""
 
-    def __init__(self, rom: ReducedModel, meta: dict | None = None, cache_size: int = 64):
+    def __init__(self, rom: ReducedModel, meta: dict | None = None, cache_size: int = 64,
+                 lengths: ReducedModel | None = None):
         self.rom, self.meta = rom, dict(meta or {})
+        self.lengths = lengths  # the reduced model of length histories, if there is one
         self.fom = rom.reductor.fom
         self.duration = float(rom.times[-1] - rom.times[0])
         self.lock = threading.Lock()  # around solves: one compiled solve, many threads
@@ -81,7 +97,14 @@ class Session:
         """The session of a ROM file (or an output folder with ``rom/rom.npz``)."""
         path = Path(path)
         rom = load_rom(path)
-        return cls(rom, read_meta(rom_file(path) if path.is_dir() else path))
+        main = rom_file(path) if path.is_dir() else path
+        beside = main.parent / "lengths" / main.name  # OUT/rom/lengths/rom.npz
+        lengths = None
+        if beside.is_file():
+            lengths = load_rom(beside)
+            log.info(f"explore: length histories are answered by {beside} where it trusts "
+                     f"its answer")
+        return cls(rom, read_meta(main), lengths=lengths)
 
     @staticmethod
     def key(profile: Profile) -> str:
@@ -99,6 +122,26 @@ class Session:
             sol = self.rom.solve(profile)
             entry = Entry(key, profile, sol, envelope_warnings(profile, self.meta, self.rom.times),
                           time.perf_counter() - t0)
+            self.cache[key] = entry
+            while len(self.cache) > self.cache_size:
+                self.cache.popitem(last=False)
+        return entry
+
+    def solve_length(self, profile: Profile, length: LengthHistory) -> Entry | None:
+        """The (cached) answer of the reduced model of length histories to ``profile`` under
+        ``length`` (None without that model)."""
+        if self.lengths is None:
+            return None
+        key = self.length_key(profile, length)
+        with self.lock:
+            if key in self.cache:
+                self.cache.move_to_end(key)
+                return self.cache[key]
+            t0 = time.perf_counter()
+            sol = self.lengths.solve(profile, length=length)
+            entry = Entry(key, profile, sol, envelope_warnings(profile, {
+                "envelope": self.lengths.reductor.envelope}, self.lengths.times),
+                time.perf_counter() - t0, length=length, model=self.lengths)
             self.cache[key] = entry
             while len(self.cache) > self.cache_size:
                 self.cache.popitem(last=False)
@@ -135,7 +178,11 @@ class Session:
             if entry.fields is None:
                 t0 = time.perf_counter()
                 sol = entry.solution
-                u = self.rom.reductor.reconstruct(sol.q)
+                red = (entry.model or self.rom).reductor
+                u = red.reconstruct(sol.q)
+                if entry.length is not None:  # the lifting: the grip moved by ΔL
+                    top = self.fom.problem.boundary_nodes("top")
+                    u[:, top, 1] = entry.length(sol.history.times)[:, None]
                 entry.fields = element_fields(self.fom, u, sol.history.activation,
                                               sol.history.times, MAP_QUANTITIES, "belly")
                 entry.u = u

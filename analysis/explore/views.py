@@ -110,18 +110,22 @@ def loop_figure(length: Mapping | None, h: History | None, name: str) -> dict:
         "text": f"{name}: work loop (net work done by the muscle {10 * work:+.3g} mJ)"}}}
 
 
-def fe_badge(length_name: str, took_s: float | None = None) -> html.Div:
-    """The badge of an FE answer (a length history has no reduced one), or of one still
-    running (``took_s`` None)."""
+def fe_badge(length_name: str, took_s: float | None = None, why: str | None = None
+             ) -> html.Div:
+    """The badge of an FE answer to a length history, or of one still running (``took_s``
+    None): ``why`` the reduced answer was not trusted (None: there is no reduced model of
+    length histories)."""
     if took_s is None:
         head, colour = "the FE is running", "#6c757d"
         line = "the curves appear when it is done (progress below the Verify button)"
     else:
         head, colour = "FE answer", "#0d6efd"
         line = f"the full model, {took_s:.1f} s"
+    reason = (f"contraction {length_name}: no reduced model of length histories (pennate rom "
+              f"train --lengths)" if why is None else
+              f"contraction {length_name}: the reduced answer is not trusted ({why})")
     return html.Div([html.Span(head, className="badge", style={"background": colour}),
-                     html.Div(f"contraction {length_name}: the reduced model is trained on "
-                              f"isometric contractions only", className="badge-line"),
+                     html.Div(reason, className="badge-line"),
                      html.Div(line, className="badge-line")], id="trust")
 
 

@@ -198,6 +198,17 @@ def _from_csv(path: Path, duration: float) -> LengthHistory:
                          tuple(map(float, t)), tuple(map(float, dL)))
 
 
+def split_contraction(spec: str) -> tuple[str, str | None]:
+    """The activation and the length spec of a contraction spec ``'<activation>+<length>'``
+    (as a run's folder is named: :func:`fullfe.runs.run.run_name`); without a ``+``, the
+    activation and None (isometric)."""
+    act, plus, length = str(spec).partition("+")
+    if plus and not (act.strip() and length.strip()):
+        raise ValueError(f"contraction '{spec}': expected '<activation>+<length>', e.g. "
+                         f"'rhr:A0=0.6+ramp:v=0.5'")
+    return act.strip(), (length.strip() if plus else None)
+
+
 def get_length(spec: str | None, duration: float = 1.0) -> LengthHistory:
     """The length history that ``spec`` names: ``None`` or ``'isometric'``, a family spec
     (``'ramp:v=-2'``, ``'ramphold:dL=0.5'``, ``'sine:amp=0.3,f=2'``) or the path of a

@@ -158,21 +158,10 @@ class Recorder:
         return force
 
     def length_columns(self) -> tuple[list[str], list[np.ndarray]]:
-        """``length.csv``'s header and columns: t, dL (cm, the grip's displacement as solved),
-        the complex's length L (cm) and velocity (cm/s), and each RoI's fibre stretch rate
-        (1/s): the velocity and the rates are backward differences, as the fibre law sees its
-        rate (0 at the first instant)."""
-        t = np.asarray(self.times, dtype=float)
-        dL = np.array([u[self.top_node, 1] for u in self.u])  # the grip, as solved
-        L0 = reference_length(self.model.geometry)
-        header = ["t", "dL", "mtc_length", "mtc_velocity"]
-        cols = [t, dL, L0 + dL, np.concatenate([[0.0], np.diff(dL) / np.diff(t)])]
-        for r in ROI_NAMES:
-            lam = self.roi[roi_column(r, "stretch")]
-            rate = np.concatenate([[0.0], np.diff(lam) / np.diff(t)])
-            header.append(f"{r}_stretch_rate")
-            cols.append(rate)
-        return header, cols
+        """``length.csv``'s header and columns (:func:`length_columns`), the grip's ΔL as
+        solved."""
+        dL = np.array([u[self.top_node, 1] for u in self.u])
+        return length_columns(self.times, dL, reference_length(self.model.geometry), self.roi)
 
     def history(self) -> History:
         """The recorded outputs (after :meth:`set_forces`)."""
@@ -188,6 +177,21 @@ def profile_hash(history: Profile | LengthHistory) -> str:
 
     blob = json.dumps(asdict(history), sort_keys=True, default=float).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def length_columns(times, dL, L0: float, roi) -> tuple[list[str], list[np.ndarray]]:
+    """``length.csv``'s header and columns: t, dL (cm, the grip's displacement), the
+    complex's length L (cm, ``L0 + dL``) and velocity (cm/s), and each RoI's fibre stretch
+    rate (1/s) from ``roi``'s stretch columns: the velocity and the rates are backward
+    differences, as the fibre law sees its rate (0 at the first instant)."""
+    t, dL = np.asarray(times, dtype=float), np.asarray(dL, dtype=float)
+    header = ["t", "dL", "mtc_length", "mtc_velocity"]
+    cols = [t, dL, L0 + dL, np.concatenate([[0.0], np.diff(dL) / np.diff(t)])]
+    for r in ROI_NAMES:
+        lam = np.asarray(roi[roi_column(r, "stretch")])
+        header.append(f"{r}_stretch_rate")
+        cols.append(np.concatenate([[0.0], np.diff(lam) / np.diff(t)]))
+    return header, cols
 
 
 def run_name(profile: Profile, length: LengthHistory | None = None) -> str:

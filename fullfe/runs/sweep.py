@@ -35,18 +35,36 @@ SUMMARY_COLUMNS = ["profile", "peak_force", "force_t1", "t95", "newton_iteration
                    "max_substeps_per_step", "wall_s", "config_hash", "version"]
 
 
+def each_length(length, profiles: list) -> list:
+    """One length history per profile: ``length`` itself where it is a list (one each),
+    else ``length`` (a history or None) for every profile."""
+    if isinstance(length, list | tuple):
+        if len(length) != len(profiles):
+            raise ValueError(f"{len(length)} length histories for {len(profiles)} profiles: "
+                             f"give one, or one per profile")
+        return list(length)
+    return [length] * len(profiles)
+
+
 def pending(profiles: list[Profile], cfg: dict, out: Path, outputs=None, length=None
             ) -> tuple[list[Profile], list[str]]:
     """Split into (to run, already complete with this configuration, these outputs and this
-    length history)."""
+    length history: one, or one per profile, :func:`each_length`)."""
+    todo, done = pending_runs(profiles, cfg, out, outputs, length)
+    return [p for p, _ in todo], done
+
+
+def pending_runs(profiles: list[Profile], cfg: dict, out: Path, outputs=None, length=None
+                 ) -> tuple[list[tuple], list[str]]:
+    """As :func:`pending`, the runs to do as ``(profile, length history)`` pairs."""
     from fullfe.runs.run import is_complete, run_name
 
     h = config_hash(cfg)
     todo, done = [], []
-    for p in profiles:
-        name = run_name(p, length)
-        complete = is_complete(profile_folder(out, name), h, p, outputs, length)
-        (done.append(name) if complete else todo.append(p))
+    for p, ln in zip(profiles, each_length(length, profiles), strict=True):
+        name = run_name(p, ln)
+        complete = is_complete(profile_folder(out, name), h, p, outputs, ln)
+        (done.append(name) if complete else todo.append((p, ln)))
     return todo, done
 
 
@@ -66,7 +84,8 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
     ``LocalCluster`` of ``jobs`` workers; an address (``tcp://host:8786``) on that Dask
     cluster. ``outputs``: the optional files (:data:`fullfe.runs.run.OPTIONAL_OUTPUTS`; None: all).
     ``length``: the top end's length history for every profile
-    (:class:`~fullfe.muscle.lengths.LengthHistory`; None: isometric), checked here too.
+    (:class:`~fullfe.muscle.lengths.LengthHistory`; None: isometric), or a list of one per
+    profile, checked here too.
     The configuration is checked (the model built once) before any profile starts: a bad
     value is one clear error, not one failure per profile."""
     from fullfe.muscle.lengths import check_length
@@ -74,18 +93,19 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
     from fullfe.runs.run import check_outputs
 
     model = build_model(cfg)
-    if length is not None:  # a bad length history: one clear error before any run
-        check_length(length, model.geometry, cfg)
+    lengths = each_length(length, profiles)
+    for ln in {id(x): x for x in lengths if x is not None}.values():  # one clear error
+        check_length(ln, model.geometry, cfg)  # ... before any run
     outputs = check_outputs(outputs)  # None: all, and a folder with fewer is not complete
     out = Path(out)
     remove_stale_staging(fe_folder(out))  # this host's staging folders of a killed run
-    todo, done = pending(profiles, cfg, out, outputs, length)
+    todo, done = pending_runs(profiles, cfg, out, outputs, lengths)
     if done:
         log.info(f"skipping {len(done)} complete profile(s) with config {config_hash(cfg)}: "
                  f"{', '.join(done)}")
     check_free_space(out, len(todo) * profile_bytes(model, outputs))
     failures = []
-    tasks = [Task(cfg, p, str(out), outputs, length) for p in todo]
+    tasks = [Task(cfg, p, str(out), outputs, ln) for p, ln in todo]
     with Progress(len(todo), "FE sweep", unit="profile") as bar:
         for _, res in run_tasks(tasks, jobs, scheduler, f"-> {out / 'fe'}"):
             failures += [res] if "failed" in res else []

@@ -76,3 +76,52 @@ def beyond(activation: np.ndarray, times: np.ndarray, env: dict) -> list[str]:
         elif m[k] > env[k] * (1 + SLACK) + SLACK:
             out.append(f"{what} {m[k]:.3g} exceeds the training maximum {env[k]:.3g}")
     return out
+
+
+LENGTH_TURN = 1e-3
+"""cm: the hysteresis of a reversal of the grip's motion (far below any length history's
+amplitude, far above round-off)."""
+LENGTH_MEASURES = ("dL_min", "dL_max", "dL_rate", "dL_turns")
+ISOMETRIC_ONLY = ("outside the training: a length history (the model is trained on isometric "
+                  "contractions)")
+"""The reason a model whose envelope records no length history gives for every answer to one."""
+
+
+def length_measure(dL: np.ndarray, times: np.ndarray) -> dict[str, float]:
+    """``{"dL_min", "dL_max", "dL_rate", "dL_turns"}`` of one length history (ΔL in cm on
+    its grid): its extremes, its largest speed |dΔL/dt| (cm/s) and its reversals."""
+    x = np.asarray(dL, dtype=float)
+    rate = float(np.max(np.abs(np.diff(x) / np.diff(times)), initial=0.0))
+    return {"dL_min": float(np.min(x)), "dL_max": float(np.max(x)), "dL_rate": rate,
+            "dL_turns": float(turns(x, LENGTH_TURN))}
+
+
+def length_envelope(histories) -> dict[str, float]:
+    """The envelope of length histories, pairs ``(ΔL, times)`` (an isometric one is zeros):
+    the smallest ΔL, the largest, the largest speed and the most reversals."""
+    ms = [length_measure(x, t) for x, t in histories]
+    return {k: (min if k == "dL_min" else max)(m[k] for m in ms) for k in LENGTH_MEASURES}
+
+
+def length_beyond(dL, times: np.ndarray, env: dict) -> list[str]:
+    """Why the length history ``dL`` (None: isometric) lies outside the envelope ``env``:
+    :data:`ISOMETRIC_ONLY` for a model trained on none, else one line per measure it
+    exceeds."""
+    if dL is None:
+        return []
+    m = length_measure(dL, times)
+    if "dL_rate" not in env:
+        return [] if m["dL_rate"] == 0.0 and m["dL_max"] == m["dL_min"] == 0.0 else [
+            ISOMETRIC_ONLY]
+    out = []
+    if m["dL_min"] < env["dL_min"] * (1 + SLACK) - SLACK:
+        out.append(f"shortening to ΔL = {m['dL_min']:.3g} cm, beyond the training's "
+                   f"{env['dL_min']:.3g} cm")
+    if m["dL_max"] > env["dL_max"] * (1 + SLACK) + SLACK:
+        out.append(f"lengthening to ΔL = {m['dL_max']:.3g} cm, beyond the training's "
+                   f"{env['dL_max']:.3g} cm")
+    for k, what in (("dL_rate", "speed of the grip (cm/s)"),
+                    ("dL_turns", "reversals of the grip")):
+        if m[k] > env[k] * (1 + SLACK) + SLACK:
+            out.append(f"{what} {m[k]:.3g} exceeds the training maximum {env[k]:.3g}")
+    return out

@@ -15,7 +15,7 @@ import numpy as np
 from fullfe.muscle.history import QUANTITIES, History, roi_column
 from fullfe.muscle.outputs import point_quantities
 from fullfe.muscle.profiles import get_profile
-from rom.estimate.envelope import beyond
+from rom.estimate.envelope import beyond, length_beyond
 from rom.estimate.indicator import features, vector
 from rom.estimate.trust import ErrorEstimate
 from rom.reduced.newton import NewtonControl
@@ -78,30 +78,45 @@ class ReducedModel:
         """The outputs of one profile ``mu`` (a name, spec, :class:`Profile`, callable or
         activation values on the model's time grid), isometric or with the grip moved through
         ``length`` (a :class:`~fullfe.muscle.lengths.LengthHistory` or ΔL values on the grid;
-        the model must carry the lifting, and an answer under a length history is never
-        trusted until the model is trained and calibrated on such histories)."""
+        the model must carry the lifting). An answer under a length history is trusted only
+        by a model trained and calibrated on such histories, inside their envelope
+        (:func:`rom.estimate.envelope.length_beyond`)."""
         from rom.reduced.dynamics import (
             solve,  # diffrax: imported by a solve, not by a query's load
         )
 
         a = activation_history(mu, self.times)
-        dL = None if length is None else jnp.asarray(
+        dL = None if length is None else np.asarray(
             length(self.times) if callable(length) else length, dtype=float)
         if dL is not None and dL.shape != self.times.shape:
             raise ValueError(f"length values must be one per time of the model's grid "
                              f"({self.times.size}), got shape {dL.shape}")
         t0 = time.perf_counter()
         out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control,
-                    length=dL)
+                    length=None if dL is None else jnp.asarray(dL))
         out = jax.tree.map(np.asarray, out)
         sol = self._finish(out, a, time.perf_counter() - t0)
-        if dL is not None:  # trained and calibrated on isometric histories only
+        env = getattr(self.reductor, "envelope", {}) or {}
+        outside = length_beyond(dL, self.times, env)
+        if outside:  # no calibration covers it
             est = sol.estimate or ErrorEstimate({}, {}, {}, sol.all_converged)
             sol = replace(sol, estimate=ErrorEstimate(
                 est.indicators, est.estimated, {g: float("inf") for g in est.upper},
-                est.converged, (*est.reasons, "outside the training: a length history (the "
-                                "model is trained on isometric contractions)")))
+                est.converged, (*est.reasons, *outside)))
         return sol
+
+    def contraction(self, mu):
+        """``(activation, ΔL or None)`` on the model's grid of a profile (as :meth:`solve`
+        takes it) or of a contraction spec ``'<activation>+<length>'``
+        (:func:`fullfe.muscle.lengths.split_contraction`)."""
+        if isinstance(mu, str) and "+" in mu:
+            from fullfe.muscle.lengths import get_length, split_contraction
+
+            act, spec = split_contraction(mu)
+            T = float(self.times[-1] - self.times[0])
+            return activation_history(act, self.times), get_length(spec, duration=T)(
+                self.times)
+        return activation_history(mu, self.times), None
 
     def solve_exported(self, mu) -> ReducedSolution:
         """As :meth:`solve`, through the solve exported to the compilation cache folder
@@ -132,7 +147,12 @@ class ReducedModel:
         ``done(i, solution)``: called as each profile is solved (progress)."""
         if vectorize is None:
             vectorize = jax.default_backend() != "cpu"
-        A = np.stack([activation_history(m, self.times) for m in mus])
+        pairs = [self.contraction(m) for m in mus]
+        A = np.stack([a for a, _ in pairs])
+        if any(dL is not None for _, dL in pairs):  # one program: ΔL = 0 is the isometric
+            zero = np.zeros(self.times.size)
+            return self._threaded(A, workers, done, [zero if dL is None else dL
+                                                     for _, dL in pairs])
         if not vectorize:
             return self._threaded(A, workers, done)
         from rom.reduced.dynamics import solve_vmap
@@ -149,14 +169,15 @@ class ReducedModel:
                 done(i, r)
         return res
 
-    def _threaded(self, A: np.ndarray, workers: int | None, done) -> list[ReducedSolution]:
+    def _threaded(self, A: np.ndarray, workers: int | None, done, lengths=None
+                  ) -> list[ReducedSolution]:
         n = len(A)
         workers = max(1, min(n, workers or len(os.sched_getaffinity(0))))
         out: list = [None] * n
         lock = threading.Lock()
 
         def one(i):
-            out[i] = self.solve(A[i])
+            out[i] = self.solve(A[i], None if lengths is None else lengths[i])
             if done is not None:
                 with lock:  # one report at a time
                     done(i, out[i])

@@ -139,7 +139,8 @@ def load_reductor(path: str | Path, fom: MuscleModel) -> GalerkinReductor:
         indicator = (data["indicator_modes"], data["indicator_weights"])
     from rom.estimate.calibration import ErrorModel
 
-    red = GalerkinReductor(fom, data["basis"], data["weights"], indicator)
+    red = GalerkinReductor(fom, data["basis"], data["weights"], indicator,
+                           lifted=bool(meta.get("lifted", False)))
     red.error_model = ErrorModel.from_arrays(data) if hashed else None
     if hashed and red.error_model is None and "cal_X" in data:
         log.warning(f"warning: '{path}' holds an older kind of error model: no answer from it "

@@ -42,7 +42,10 @@ class RomSettings:
     ``indicator_modes``: the extra POD modes of the error indicator; ``greedy_budget``: FE runs
     the greedy training may add; ``greedy_candidates``: histories it screens;
     ``greedy_per_iteration``: FE runs per iteration (in parallel); ``calibration_runs``: FE runs
-    of further candidates that only calibrate the error model.
+    of further candidates that only calibrate the error model; ``length_modes``,
+    ``length_greedy_budget`` and ``length_greedy_per_iteration``: the POD modes, the greedy's
+    FE runs and its runs per iteration of the model of length histories
+    (:mod:`rom.training.lengths`).
     """
 
     training: tuple[str, ...]
@@ -59,6 +62,9 @@ class RomSettings:
     greedy_candidates: int
     greedy_per_iteration: int
     calibration_runs: int
+    length_modes: int
+    length_greedy_budget: int
+    length_greedy_per_iteration: int
 
     def __post_init__(self):
         from fullfe.muscle.profiles import get_profile
@@ -88,6 +94,10 @@ class RomSettings:
         _positive(self.greedy_candidates, "greedy_candidates", integer=True)
         _positive(self.greedy_per_iteration, "greedy_per_iteration", integer=True)
         _positive(self.calibration_runs, "calibration_runs", integer=True, zero=True)
+        _positive(self.length_modes, "length_modes", integer=True)
+        _positive(self.length_greedy_budget, "length_greedy_budget", integer=True, zero=True)
+        _positive(self.length_greedy_per_iteration, "length_greedy_per_iteration",
+                  integer=True)
 
     @classmethod
     def from_config(cls, cfg: dict[str, Any]) -> RomSettings:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fullfe.base.io import read_json
+from fullfe.base.io import numeric_columns, read_csv, read_json
 from fullfe.muscle.history import History
 from fullfe.muscle.model import MuscleModel
 from fullfe.muscle.profiles import get_profile
@@ -22,6 +22,7 @@ class Snapshots:
     u: np.ndarray
     history: History
     wall_s: float = float("nan")
+    length: np.ndarray | None = None  # the grip's ΔL (cm) at the times; None: isometric
 
     @property
     def times(self) -> np.ndarray:
@@ -41,6 +42,11 @@ def fe_snapshots(fom: MuscleModel, profile) -> Snapshots:
     return Snapshots(prof.name, rec["solution"].u, rec["history"], summary["wall_s"])
 
 
+def grip(fom: MuscleModel, u: np.ndarray) -> np.ndarray:
+    """The grip's ΔL (cm) of displacements ``u`` (nt, n_nodes, 2): the top edge's u_y."""
+    return np.asarray(u)[:, fom.problem.boundary_nodes("top")[0], 1]
+
+
 def load_snapshots(folder: str | Path) -> Snapshots:
     """A full-model run written by ``run_profile(..., out=DIR)``: ``DIR/fe/<profile>``
     (``snapshots.npz`` at full precision; the RoI series from ``timeseries.csv``)."""
@@ -51,8 +57,12 @@ def load_snapshots(folder: str | Path) -> Snapshots:
         times, activation, u, force = f["times"], f["activation"], f["u"], f["force"]
     csv = History.from_csv(folder / "timeseries.csv")
     history = History(times, activation, force, csv.roi)
-    wall = (read_json(folder / "meta.json") or {}).get("wall_s", np.nan)
-    return Snapshots(folder.name, u, history, float(wall))
+    meta = read_json(folder / "meta.json") or {}
+    length = None
+    if (folder / "length.csv").is_file():  # a contraction under a length history
+        path = folder / "length.csv"
+        length = numeric_columns(path, *read_csv(path), ["dL"])["dL"]
+    return Snapshots(folder.name, u, history, float(meta.get("wall_s", np.nan)), length)
 
 
 def snapshot_matrix(snaps: list[Snapshots], free: np.ndarray, normalize: bool = False):

@@ -9,10 +9,13 @@ import logging
 import time
 from pathlib import Path
 
+import numpy as np
+
 from fullfe.base.io import read_json
 from fullfe.base.layout import profile_folder
 from fullfe.muscle.model import MuscleModel
 from rom.estimate.envelope import envelope as training_envelope
+from rom.estimate.envelope import length_envelope
 from rom.reduction.cubature import cubature_weights, training_forces
 from rom.reduction.pod import pod
 from rom.reduction.reductor import GalerkinReductor
@@ -57,18 +60,26 @@ def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: 
         indicator = (extra_modes, w2)
         say(f"indicator cubature: {info2['points']} other points, {extra_modes.shape[1]} "
             f"extra modes, training residual {info2['residual']:.2e}")
+    lifted = any(s.length is not None for s in snaps)  # trained on length histories
     meta = {"training_profiles": [s.name for s in snaps], "modes": int(basis.shape[1]),
             "settings": settings.as_dict(), "cubature_residual": info["residual"],
             "cubature_elements": info["elements"], "n_elements": int(fom.mesh.t.shape[1]),
             "product": "euclidean (free dofs)", "singular_values": sv.tolist(),
             "envelope": envelope(snaps)}
-    return GalerkinReductor(fom, basis, weights, indicator), meta
+    if lifted:
+        meta["lifted"] = True
+    return GalerkinReductor(fom, basis, weights, indicator, lifted=lifted), meta
 
 
 def envelope(snaps: list[Snapshots]) -> dict[str, float]:
     """The training histories' envelope (:mod:`rom.estimate.envelope`: largest level, rate and
-    number of reversals, on their grid)."""
-    return training_envelope((s.activation, s.times) for s in snaps)
+    number of reversals, on their grid), and where some move the grip, that of their length
+    histories (an isometric one counting as ΔL = 0)."""
+    env = training_envelope((s.activation, s.times) for s in snaps)
+    if any(s.length is not None for s in snaps):
+        env.update(length_envelope((np.zeros_like(s.times) if s.length is None else s.length,
+                                    s.times) for s in snaps))
+    return env
 
 
 def fe_results(fom: MuscleModel, out: Path, profiles) -> list[Snapshots]:

@@ -31,10 +31,12 @@ import numpy as np
 from fullfe.base.clock import phase
 from fullfe.base.layout import profile_folder, rom_folder
 from fullfe.base.progress import Progress
+from fullfe.muscle.lengths import get_length, split_contraction
 from fullfe.muscle.profiles import get_profile
+from fullfe.runs.run import is_complete, run_name
 from fullfe.runs.sweep import run_sweep
 from rom.estimate.calibration import MIN_HISTORIES, ErrorModel, space_filling
-from rom.estimate.envelope import beyond
+from rom.estimate.envelope import beyond, length_beyond
 from rom.estimate.errors import output_errors, summary
 from rom.estimate.indicator import FEATURES, vector
 from rom.estimate.trust import GROUP_TARGETS, GROUPS
@@ -119,13 +121,14 @@ def informative(snap: Snapshots) -> bool:
     return bool(np.max(np.abs(snap.history.force)) > FORCE_FLOOR)
 
 
-def _score(sol, model: ErrorModel | None) -> float:
+def _score(sol, model: ErrorModel | None, moves: bool = False) -> float:
     """How far a screened answer may be off, relative to its targets (> 1: beyond them), by
     the indicator regression's bound (:meth:`~rom.estimate.calibration.ErrorModel.indicator_upper`:
     what more training can lower; the history regression's cannot be). Without an error
     model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1). An activation that
-    stays at zero scores 0: its answer is the rest state, exactly."""
-    if not np.any(sol.history.activation > 0):
+    stays at zero scores 0 where the grip does not move (``moves``): its answer is the rest
+    state, exactly."""
+    if not moves and not np.any(sol.history.activation > 0):
         return 0.0
     if not sol.all_converged or sol.estimate is None or not sol.estimate.indicators:
         return np.inf
@@ -144,13 +147,29 @@ def error_model(state: GreedyState) -> ErrorModel | None:
     return ErrorModel.fit(np.stack(state.X), np.stack(state.E))
 
 
+def calibrate(reductor, state: GreedyState, meta: dict) -> None:
+    """Attach the error model of all the calibration pairs to ``reductor`` and record its
+    histories and conformal quantiles in ``meta``; with too few pairs, none (every answer
+    untrusted: a warning says so)."""
+    reductor.error_model = error_model(state)
+    if reductor.error_model is None:
+        log.warning(f"only {len(state.X)} histories to calibrate the error model on (at least "
+                    f"{MIN_HISTORIES}): no error estimates, every answer will be untrusted")
+        return
+    meta["calibration"] = {"histories": state.names, "delta_log10": [
+        dict(zip(GROUPS, row, strict=True)) for row in reductor.error_model.delta.tolist()]}
+
+
 def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
-           cache: dict | None = None, jobs: int | None = None):
+           cache: dict | None = None, jobs: int | None = None, pool: list[str] | None = None,
+           where: str = "greedy"):
     """Run the weak greedy; returns ``(reductor, meta, state)``, the reductor of the final
     training set with its error model attached. ``jobs``: processes for an iteration's FE
-    runs (None: one per run, up to the CPUs; 1: in this process)."""
+    runs (None: one per run, up to the CPUs; 1: in this process). ``pool``: the candidates
+    (default :func:`candidate_specs`; contraction specs ``'<activation>+<length>'`` move the
+    grip), their FE runs under ``out/rom/<where>``."""
     state, cache = GreedyState(list(seed)), {} if cache is None else cache
-    pool = [s for s in candidate_specs(settings.greedy_candidates)]
+    pool = list(candidate_specs(settings.greedy_candidates) if pool is None else pool)
     spent = 0
     while True:
         with phase("greedy: POD and cubature fits"):
@@ -168,7 +187,7 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
                      f"{scores[worst[0]]:.2f} of its bound): done")
             break
         picks = worst[:k]
-        _add(fom, out, state, picks, sols, scores, jobs)
+        _add(fom, rom_folder(out, where), state, picks, sols, scores, jobs)
         pool = [s for s in pool if s not in picks]
         spent += len(picks)
     meta["greedy"] = {"fe_runs": spent, "training": [s.name for s in state.train],
@@ -189,7 +208,8 @@ def add_pair(state: GreedyState, sol, snap: Snapshots, name: str) -> bool:
 
 
 def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: GreedyState,
-                     jobs: int | None = None) -> list[str]:
+                     jobs: int | None = None, pool: list[str] | None = None,
+                     where: str = "calibration") -> list[str]:
     """FE runs of ``[rom] calibration_runs`` candidates the greedy did not run, picked to fill
     the error model's feature space (:func:`rom.estimate.calibration.space_filling`, from the pairs
     the greedy has) among those inside the training envelope that converged and activate:
@@ -197,23 +217,25 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     greedy's pairs come from its earlier iterations). So the calibration histories are
     spread like the histories a user asks about, not the worst of them, and no near-tie of
     scores decides the picks. Written under ``out/rom/calibration``; returns the histories
-    added."""
+    added (``pool``, ``where``: as :func:`greedy`'s)."""
     done = {e["candidate"] for e in state.log}
-    pool = [s for s in candidate_specs(settings.greedy_candidates) if s not in done]
+    pool = candidate_specs(settings.greedy_candidates) if pool is None else pool
+    pool = [s for s in pool if s not in done]
     if not settings.calibration_runs or not pool:
         return []
     sols, scores = _screen(reductor, pool, "calibration screening", state)
     env = getattr(reductor, "envelope", {}) or {}
     usable = [s for s in pool if scores[s] > 0 and np.isfinite(scores[s])
-              and not beyond(sols[s].history.activation, sols[s].history.times, env)]
+              and not beyond(sols[s].history.activation, sols[s].history.times, env)
+              and not length_beyond(_length(s, sols[s].history.times), sols[s].history.times,
+                                    env)]
     if not usable:
         return []
     existing = np.stack(state.X) if state.X else np.empty((0, len(FEATURES)))
     X = np.stack([vector(sols[s].estimate.indicators) for s in usable])
     picks = [usable[i] for i in space_filling(existing, X, settings.calibration_runs)]
     added = []
-    for spec, name, snap in _fe_runs(fom, rom_folder(out, "calibration"), picks, jobs,
-                                     "calibration"):
+    for spec, name, snap in fe_runs(fom, rom_folder(out, where), picks, jobs, "calibration"):
         if add_pair(state, sols[spec], snap, name):
             added.append(name)
             log.info(f"calibration: {spec}: score {scores[spec]:.3g}, true error " + ", ".join(
@@ -243,33 +265,47 @@ def _screen(reductor, pool: list[str], label: str, state: GreedyState
     with Progress(len(pool), label) as bar, phase(f"{label.split()[0]}: screenings"):
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))
-    return sols, {spec: _score(sol, reductor.error_model) for spec, sol in sols.items()}
+    return sols, {spec: _score(sol, reductor.error_model, split_contraction(spec)[1] is not None)
+                  for spec, sol in sols.items()}
 
 
-def _fe_runs(fom, base: Path, picks: list[str], jobs: int | None, what: str) -> list:
-    """The FE of the ``picks``, run in parallel under ``base``: ``(spec, name, snapshots)`` of
-    each that ran (a failure is logged and left out)."""
+def _length(spec: str, times: np.ndarray):
+    """ΔL at ``times`` of a contraction spec (None: isometric)."""
+    length = split_contraction(spec)[1]
+    if length is None:
+        return None
+    return get_length(length, duration=float(times[-1] - times[0]))(times)
+
+
+def fe_runs(fom, base: Path, picks: list[str], jobs: int | None, what: str) -> list:
+    """The FE of the ``picks`` (profiles or contraction specs), run in parallel under
+    ``base``: ``(spec, name, snapshots)`` of each that ran (a failure is logged and left
+    out)."""
     if not picks:
         return []
     T = float(fom.cfg["time"]["duration"])
-    profiles = [get_profile(p, duration=T) for p in picks]
+    split = [split_contraction(p) for p in picks]
+    profiles = [get_profile(a, duration=T) for a, _ in split]
+    lengths = [None if ln is None else get_length(ln, duration=T) for _, ln in split]
+    names = [run_name(p, ln) for p, ln in zip(profiles, lengths, strict=True)]
     with phase(f"{what}: FE runs"):
         failures = run_sweep(profiles, fom.cfg, base, jobs=min(len(profiles), jobs or len(
-            os.sched_getaffinity(0))))
-    failed = {f["profile"]["name"] for f in failures}
+            os.sched_getaffinity(0))), length=lengths)
+    failed = {f["profile"]["name"] for f in failures}  # a profile's name, not its run's
     runs = []
-    for spec, prof in zip(picks, profiles, strict=True):
-        if prof.name in failed:
+    for spec, prof, name, length in zip(picks, profiles, names, lengths, strict=True):
+        folder = profile_folder(base, name)
+        if prof.name in failed and not is_complete(folder, fom.hash, prof, None, length):
             log.warning(f"{what}: the FE failed on {spec}: left out")
         else:
-            runs.append((spec, prof.name, load_snapshots(profile_folder(base, prof.name))))
+            runs.append((spec, name, load_snapshots(folder)))
     return runs
 
 
-def _add(fom, out: Path, state: GreedyState, picks, sols, scores, jobs: int | None) -> None:
-    """FE runs of the picked candidates (in parallel, under ``out/rom/greedy``), their
-    calibration pairs and their snapshots."""
-    for spec, name, snap in _fe_runs(fom, rom_folder(out, "greedy"), picks, jobs, "greedy"):
+def _add(fom, base: Path, state: GreedyState, picks, sols, scores, jobs: int | None) -> None:
+    """FE runs of the picked candidates (in parallel, under ``base``), their calibration
+    pairs and their snapshots."""
+    for spec, name, snap in fe_runs(fom, base, picks, jobs, "greedy"):
         sol = sols[spec]
         true = group_errors(sol.history, snap.history) if sol.all_converged else None
         if true is not None:

@@ -19,8 +19,6 @@ import json
 import logging
 from pathlib import Path
 
-import numpy as np
-
 from fullfe.base.clock import phase
 from fullfe.base.io import read_json, write_json
 from fullfe.base.layout import fe_folder, profile_folder, rom_file, rom_folder
@@ -28,16 +26,14 @@ from fullfe.base.progress import Progress
 from fullfe.muscle.history import History
 from fullfe.muscle.model import build_model
 from fullfe.muscle.profiles import PROFILE_NAMES
-from rom.estimate.calibration import MIN_HISTORIES, ErrorModel
 from rom.estimate.errors import TARGETS, output_errors, summary
-from rom.estimate.trust import GROUPS
 from rom.reduced.model import require_converged
 from rom.reduction.io import load_reductor, read_meta, save_reductor
 from rom.reduction.reductor import point_sizes
 from rom.reduction.settings import RomSettings
 from rom.reduction.snapshots import fe_snapshots, load_snapshots
 from rom.training.fit import fe_results, fit
-from rom.training.greedy import BUCKET, add_pair, calibration_runs, greedy
+from rom.training.greedy import BUCKET, add_pair, calibrate, calibration_runs, greedy
 
 log = logging.getLogger(__name__)
 
@@ -135,14 +131,7 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
     for name, snap in snaps.items():
         if name not in settings.training:
             add_pair(state, model.solve(name), snap, name)
-    if len(state.X) >= MIN_HISTORIES:
-        reductor.error_model = ErrorModel.fit(np.stack(state.X), np.stack(state.E))
-        meta["calibration"] = {"histories": state.names, "delta_log10": [
-            dict(zip(GROUPS, row, strict=True)) for row in reductor.error_model.delta.tolist()]}
-    else:
-        reductor.error_model = None
-        log.warning(f"only {len(state.X)} histories to calibrate the error model on (at least "
-                    f"{MIN_HISTORIES}): no error estimates, every answer will be untrusted")
+    calibrate(reductor, state, meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     save_reductor(path, reductor, settings_key=key, **meta)
     log.info(f"error model calibrated on {len(state.names)} histories the model was not "

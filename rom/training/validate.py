@@ -22,13 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from fullfe.base.io import write_csv, write_json
-from fullfe.base.layout import profile_folder, rom_folder
+from fullfe.base.layout import rom_folder
 from fullfe.base.progress import Progress
-from fullfe.muscle.profiles import get_profile
-from fullfe.runs.sweep import run_sweep
 from rom.estimate.trust import GROUP_TARGETS, GROUPS
-from rom.reduction.snapshots import load_snapshots
-from rom.training.greedy import group_errors, validation_specs
+from rom.training.greedy import fe_runs, group_errors, validation_specs
 
 log = logging.getLogger(__name__)
 
@@ -37,29 +34,31 @@ COLUMNS = ("history", "converged", "trusted", "within", "miss", "false_alarm", "
 
 
 def validate(model, fom, out: Path, n: int = 40, jobs: int | None = None,
-             beyond: bool = True) -> dict:
-    """Run the validation (``beyond``: with the oscillating histories); returns the summary
-    (also written)."""
-    T = float(fom.cfg["time"]["duration"])
-    base = rom_folder(out, "validation")
-    profiles = [get_profile(s, duration=T) for s in validation_specs(n, beyond)]
-    failed = {f["profile"]["name"] for f in run_sweep(profiles, fom.cfg, base, jobs=jobs)}
+             beyond: bool = True, specs: list[str] | None = None,
+             where: str = "validation") -> dict:
+    """Run the validation (``beyond``: with the oscillating histories; ``specs``: these
+    histories instead, profiles or contraction specs ``'<activation>+<length>'``, their FE
+    runs and results under ``OUT/rom/<where>``); returns the summary (also written)."""
+    base = rom_folder(out, where)
+    specs = validation_specs(n, beyond) if specs is None else specs
+    runs = fe_runs(fom, base, specs, jobs, "validation")
     rows = []
-    with Progress(len(profiles), "validation") as bar:
-        for prof in profiles:
-            if prof.name in failed:
-                continue
-            rows.append(_row(model, prof, load_snapshots(profile_folder(base, prof.name))))
-            bar.advance(f"{prof.name}: {'within' if rows[-1][3] else 'OUTSIDE'} targets, "
+    with Progress(len(runs), "validation") as bar:
+        for spec, name, snap in runs:
+            rows.append(validation_row(model, spec, snap, name))
+            bar.advance(f"{name}: {'within' if rows[-1][3] else 'OUTSIDE'} targets, "
                         f"{'trusted' if rows[-1][2] else 'flagged'}")
     write_csv(base / "validation.csv", COLUMNS, rows)
-    summary = _summary(rows)
+    summary = validation_summary(rows)
     write_json(base / "summary.json", summary)
     return summary
 
 
-def _row(model, prof, snap) -> list:
-    sol = model.solve(prof)
+def validation_row(model, spec: str, snap, name: str | None = None) -> list:
+    """One history's row of :data:`COLUMNS` (``name``: its name there, default ``spec``):
+    ``spec`` a profile or a contraction spec ``'<activation>+<length>'``, solved by ``model``
+    against the FE's ``snap``."""
+    sol = model.solve(*model.contraction(spec))
     est = sol.estimate
     true = group_errors(sol.history, snap.history) if sol.all_converged else np.full(3, np.inf)
     within = bool(np.all(true <= np.array([GROUP_TARGETS[g] for g in GROUPS])))
@@ -68,7 +67,7 @@ def _row(model, prof, snap) -> list:
     for i, g in enumerate(GROUPS):
         cells += [float(true[i]), (est.estimated.get(g, np.nan) if est else np.nan),
                   (est.upper.get(g, np.nan) if est else np.nan)]
-    return [prof.name, sol.all_converged, trusted, within, (not within) and trusted,
+    return [name or spec, sol.all_converged, trusted, within, (not within) and trusted,
             within and not trusted, sol.wall_s, *cells]
 
 
@@ -94,7 +93,8 @@ def bounds(rows: list) -> dict:
     return out
 
 
-def _summary(rows: list) -> dict:
+def validation_summary(rows: list) -> dict:
+    """The validation's summary of its rows (what ``summary.json`` holds)."""
     n = len(rows)
     within = sum(r[3] for r in rows)
     flagged_within = sum(r[5] for r in rows)

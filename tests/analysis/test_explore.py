@@ -399,10 +399,10 @@ def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatc
 
 
 def test_a_length_history_is_answered_by_the_fe_with_its_work_loop(session):
-    """The Contraction box: a length history has no reduced answer, so the FE runs in the
-    background (the verification's job) and its answer is drawn, with the work loop; the
-    same force as the FE run in this process under the same history; bad boxes are
-    messages."""
+    """The Contraction box: without a reduced model of length histories beside the main one
+    a length history has no reduced answer, so the FE runs in the background (the
+    verification's job) and its answer is drawn, with the work loop; the same force as the
+    FE run in this process under the same history; bad boxes are messages."""
     from fullfe.muscle.lengths import get_length
     from fullfe.runs.run import run_profile
 
@@ -422,7 +422,7 @@ def test_a_length_history_is_answered_by_the_fe_with_its_work_loop(session):
         time.sleep(0.5)
     assert disabled and fe is not None and fe["key"] == current["key"], str(status)
     out = update_views(session, *args, None, fe, spec)
-    assert "FE answer" in str(out["badge"]) and "isometric contractions only" in str(
+    assert "FE answer" in str(out["badge"]) and "no reduced model of length histories" in str(
         out["badge"])
     loop = out["loop_fig"]["data"][0]
     L, F = np.array(loop["x"]), np.array(loop["y"])

@@ -43,9 +43,10 @@ def test_the_study_scores_every_contraction_and_resumes(tmp_path):
 
 
 def test_a_query_with_a_length_history_is_answered_by_the_fe(tmp_path, capsys):
-    """The reduced model answers isometric contractions only: `pennate query --length` says
-    so and the FE answers (source fe, length.csv); with --no-fallback there is no answer,
-    status 1, UNTRUSTED, nothing written; a bad length history is status 2."""
+    """Without a reduced model of length histories (`pennate rom train --lengths`),
+    `pennate query --length` says so and the FE answers (source fe, length.csv); with
+    --no-fallback there is no answer, status 1, UNTRUSTED, nothing written; a bad length
+    history is status 2."""
     from analysis.cli import main
     from tests.helpers import COARSE_MESH
 
@@ -57,7 +58,7 @@ def test_a_query_with_a_length_history_is_answered_by_the_fe(tmp_path, capsys):
     assert "UNTRUSTED" in capsys.readouterr().err and not (tmp_path / "query").exists()
     assert main([*common, "--length", "ramp:v=0.5"]) == 0
     out = capsys.readouterr()
-    assert "from the FE (the reduced model answers isometric contractions only)" in out.out
+    assert "from the FE (no reduced model of length histories)" in out.out
     folder = tmp_path / "query" / "L_A0.5+ramp_v0.5_onset0.5"
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["source"] == "fe" and meta["length"] == "ramp:v=0.5,onset=0.5"

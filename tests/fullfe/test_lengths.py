@@ -210,3 +210,26 @@ def test_an_afterloaded_isotonic_contraction_holds_the_force_at_the_load(coarse)
     tight = build_model(coarse_config(steps=20, length={"max_change": 0.005}))
     with pytest.raises(StepFailure, match=r"would shorten the complex by more than 0\.06"):
         run_profile(tight, prof, length=get_length("isotonic:load=0.5"))
+
+
+def test_a_sweep_takes_one_length_history_per_profile(tmp_path):
+    """`run_sweep(..., length=[...])`: each profile under its own history (None:
+    isometric), in one sweep, each in its own folder; a list of the wrong size, or a bad
+    history among them, is one clear error before any run."""
+    from fullfe.muscle.lengths import get_length
+    from fullfe.muscle.profiles import get_profile
+    from fullfe.runs.sweep import run_sweep
+    from tests.helpers import coarse_config
+
+    cfg = coarse_config(steps=4)
+    profiles = [get_profile("L_A0.5"), get_profile("L_A0.5"), get_profile("NL10_A0.5")]
+    lengths = [None, get_length("ramp:v=0.5"), get_length("sine:amp=0.02,f=1")]
+    assert run_sweep(profiles, cfg, tmp_path, jobs=1, outputs=(), length=lengths) == []
+    names = sorted(p.name for p in (tmp_path / "fe").iterdir() if p.is_dir())
+    assert names == ["L_A0.5", "L_A0.5+ramp_v0.5_onset0.5", "NL10_A0.5+sine_amp0.02_f1"]
+    with pytest.raises(ValueError, match="2 length histories for 3 profiles"):
+        run_sweep(profiles, cfg, tmp_path, jobs=1, length=lengths[:2])
+    with pytest.raises(ValueError, match="moves the complex"):
+        run_sweep(profiles, cfg, tmp_path / "bad", jobs=1,
+                  length=[None, get_length("sine:amp=3"), None])
+    assert not (tmp_path / "bad").exists()
