@@ -146,11 +146,16 @@ class _ActiveQR:
             self.qb = self.Q.T @ self.b
         self.idx = np.delete(self.idx, k)
 
+    def _square(self) -> bool:
+        """Whether R is square: not where the active columns outnumber M's rows (a wide
+        QR), nor after a drop from one."""
+        return self.R.shape[0] == self.R.shape[1]
+
     def solve(self, idx) -> np.ndarray:
         """The least-squares coefficients of ``b`` on the columns ``idx`` (in that order)."""
         want, have = set(idx), set(self.idx.tolist())
         new = [j for j in idx if j not in have]
-        if len(new) > 1:
+        if len(new) > 1 or not self._square():  # a QR to update only while R is square
             self._set(np.asarray(idx))
         else:
             for k in reversed([k for k, j in enumerate(self.idx) if j not in want]):
@@ -158,8 +163,7 @@ class _ActiveQR:
             if new:
                 self._append(new[0])
         d = np.abs(np.diag(self.R))
-        wide = self.R.shape[0] < self.R.shape[1]  # more active columns than M has rows
-        if wide or (d.size and d.min() <= self.DEPENDENT * d.max()):
+        if not self._square() or (d.size and d.min() <= self.DEPENDENT * d.max()):
             return np.linalg.lstsq(self.M[:, idx], self.b, rcond=None)[0]
         z = solve_triangular(self.R, self.qb)
         pos = {j: i for i, j in enumerate(self.idx.tolist())}

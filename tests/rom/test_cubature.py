@@ -198,10 +198,11 @@ def test_the_qr_of_more_active_columns_than_the_gram_has_rank_solves_by_least_sq
         np.testing.assert_allclose(z, np.linalg.lstsq(M[:, idx], b, rcond=None)[0],
                                    rtol=1e-9, atol=1e-12)
     qr = _ActiveQR(M, b)
-    for k in range(1, 7):  # one column at a time past the rank
-        z = qr.solve(np.arange(k))
-        np.testing.assert_allclose(M[:, :k] @ z, M[:, :k] @ np.linalg.lstsq(
-            M[:, :k], b, rcond=None)[0], rtol=1e-9, atol=1e-12)
+    for idx in [np.arange(k) for k in range(1, 8)] + [np.array([0, 1, 2, 4, 5, 6]),
+                                                        np.array([0, 2, 4]), np.array([2])]:
+        z = qr.solve(idx)  # a column at a time past the rank, then drops from a wide QR
+        np.testing.assert_allclose(M[:, idx] @ z, M[:, idx] @ np.linalg.lstsq(
+            M[:, idx], b, rcond=None)[0], rtol=1e-9, atol=1e-12)
 
 
 def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cfg):
