@@ -52,6 +52,11 @@ def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: 
     say(f"empirical cubature: {info['points']} of {weights.size} Gauss points "
         f"({info['elements']} elements), training residual {info['residual']:.2e} "
         f"({time.perf_counter() - t0:.0f} s)")
+    if info["residual"] > 10 * settings.cubature_rtol:
+        log.warning(f"warning: the empirical cubature's training residual is "
+                    f"{info['residual']:.2e}, far above its tolerance {settings.cubature_rtol:g}: "
+                    f"the training forces need more than their Gram's numerical rank holds "
+                    f"(one history's forces orders of magnitude above the others'?)")
     want_indicator, indicator = indicator, None
     # the indicator's own cubature (rom.estimate.indicator)
     if want_indicator and extra_modes.shape[1]:

@@ -121,14 +121,16 @@ def informative(snap: Snapshots) -> bool:
     return bool(np.max(np.abs(snap.history.force)) > FORCE_FLOOR)
 
 
-def _score(sol, model: ErrorModel | None, moves: bool = False) -> float:
+def _score(sol, model: ErrorModel | None) -> float:
     """How far a screened answer may be off, relative to its targets (> 1: beyond them), by
     the indicator regression's bound (:meth:`~rom.estimate.calibration.ErrorModel.indicator_upper`:
     what more training can lower; the history regression's cannot be). Without an error
     model, the raw indicator (its largest term, scaled so that 1e-3 ~ 1). An activation that
-    stays at zero scores 0 where the grip does not move (``moves``): its answer is the rest
-    state, exactly."""
-    if not moves and not np.any(sol.history.activation > 0):
+    stays at zero scores 0: isometric, its answer is the rest state, exactly; under a length
+    history, a passive stretch or (shortening) a complex in compression, where a real tendon
+    goes slack and the model is not meant to answer (fullfe/MODEL.md): such a history is
+    neither trained nor calibrated on."""
+    if not np.any(sol.history.activation > 0):
         return 0.0
     if not sol.all_converged or sol.estimate is None or not sol.estimate.indicators:
         return np.inf
@@ -265,8 +267,7 @@ def _screen(reductor, pool: list[str], label: str, state: GreedyState
     with Progress(len(pool), label) as bar, phase(f"{label.split()[0]}: screenings"):
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))
-    return sols, {spec: _score(sol, reductor.error_model, split_contraction(spec)[1] is not None)
-                  for spec, sol in sols.items()}
+    return sols, {spec: _score(sol, reductor.error_model) for spec, sol in sols.items()}
 
 
 def _length(spec: str, times: np.ndarray):

@@ -12,9 +12,8 @@ greedy, envelope and error model all see length histories:
 2. the weak greedy (:func:`rom.training.greedy.greedy`) over :func:`candidate_contractions`,
    the activation candidates each paired with a length candidate, with ``[rom]
    length_modes`` POD modes;
-3. the calibration runs of further candidates, and the error model of those alone: the
-   final model's own answers to histories it was not trained on (not the greedy's pairs,
-   which come from its earlier, worse models);
+3. the calibration runs of further candidates, then the error model of those and of the
+   greedy's pairs (as the main job's model is calibrated);
 4. the validation (:func:`validate_lengths`): :func:`validation_contractions`, mixed histories
    none of whose activation or length is a candidate's, FE against the reduced answer.
 
@@ -33,7 +32,6 @@ from rom.reduction.io import load_reductor, read_meta, save_reductor
 from rom.reduction.settings import RomSettings
 from rom.training.greedy import (
     FAMILY_CANDIDATES,
-    GreedyState,
     calibrate,
     calibration_runs,
     candidate_specs,
@@ -128,15 +126,9 @@ def train_lengths(fom, out: Path, settings: RomSettings | None = None,
                                 greedy_per_iteration=settings.length_greedy_per_iteration)
     reductor, meta, state = greedy(fom, out, settings, seed, jobs=jobs, pool=pool,
                                    where=f"{FOLDER}/greedy")
-    # the error model of the final model's own answers only: the greedy's pairs come from its
-    # earlier models, and here the first of them were far worse than the last (the seeds
-    # hold no ramp-hold; its pressure was 50-130 % off there, the final model's 5.6 % at
-    # most), which the history regression cannot tell apart: its bounds came out 30-600x
-    # the true errors
-    final = GreedyState(state.train, log=state.log)
-    meta["calibration_runs"] = calibration_runs(fom, out, settings, reductor, final, jobs=jobs,
+    meta["calibration_runs"] = calibration_runs(fom, out, settings, reductor, state, jobs=jobs,
                                                 pool=pool, where=f"{FOLDER}/calibration")
-    calibrate(reductor, final, meta)
+    calibrate(reductor, state, meta)
     save_reductor(path, reductor, settings_key=key, **meta)
     log.info(f"saved {path}: {reductor.basis.shape[1]} modes, {reductor.n_points} points, "
              f"error model calibrated on {len(state.names)} histories")
