@@ -9,9 +9,8 @@ from tests.helpers import TRAINED_CALIBRATION, TRAINED_PROFILES, TRAINED_ROM, co
 enable_compilation_cache()
 
 
-HEAVY = ("e2e", "tests.rom.test_cli", "tests.rom.test_dynamics", "tests.rom.test_lengths_model",
-         "tests.rom.test_accuracy", "tests.rom.test_galerkin", "tests.fullfe.test_dask",
-         "tests.rom.test_cubature")
+HEAVY = ("e2e", "tests.rom.test_cli", "tests.rom.test_dynamics", "tests.rom.test_accuracy",
+         "tests.rom.test_galerkin", "tests.fullfe.test_dask", "tests.rom.test_cubature")
 """The groups that take longest (measured from a cold compilation cache), longest first."""
 
 

@@ -1,6 +1,10 @@
 """The reduced model of length histories (rom.training.lengths): trained, calibrated and
 validated on contractions that move the grip, answering `pennate query --length` where it
-trusts itself and handing the rest to the FE."""
+trusts itself and handing the rest to the FE.
+
+The tests of a trained model are marked slow: training the tiny coarse model costs about
+100 s from a cold compilation cache, beyond the fast suite's budget. Run them with
+``pytest -m slow tests/rom/test_lengths_model.py`` (7 passed, 106 s, cold cache)."""
 
 import json
 
@@ -11,9 +15,8 @@ from fullfe.muscle.lengths import get_length, split_contraction
 from rom.estimate.envelope import ISOMETRIC_ONLY, length_beyond, length_envelope
 from tests.conftest import coarse_config
 
-ROM = {"modes": 10, "indicator_modes": 4, "length_greedy_budget": 2, "length_modes": 10,
-       "greedy_candidates": 10,
-       "length_greedy_per_iteration": 2, "calibration_runs": 10,
+ROM = {"modes": 8, "indicator_modes": 4, "length_greedy_budget": 2, "length_modes": 8,
+       "greedy_candidates": 9, "length_greedy_per_iteration": 2, "calibration_runs": 9,
        "training": ["L_A0.5", "NL10_A0.5", "NL10_A1.0"]}
 
 
@@ -49,12 +52,13 @@ def lengths_model(tmp_path_factory):
     from rom.training.lengths import lengths_file, train_lengths
 
     out = tmp_path_factory.mktemp("lengths")
-    fom = build_model(coarse_config(steps=8, rom=ROM))
+    fom = build_model(coarse_config(steps=6, rom=ROM))
     path = train_lengths(fom, out, jobs=1)
     assert path == lengths_file(out)
     return fom, out, path
 
 
+@pytest.mark.slow
 def test_the_model_of_length_histories_is_trained_on_them(lengths_model):
     from rom.reduction.io import load_reductor, read_meta
 
@@ -76,6 +80,7 @@ def test_the_model_of_length_histories_is_trained_on_them(lengths_model):
     assert train_lengths(fom, out, jobs=1) == path and path.stat().st_mtime_ns == stamp
 
 
+@pytest.mark.slow
 def test_its_answers_carry_bounds_inside_the_envelope_and_none_beyond(lengths_model):
     from rom.reduction.io import load_reductor, read_meta
 
@@ -98,6 +103,7 @@ def test_its_answers_carry_bounds_inside_the_envelope_and_none_beyond(lengths_mo
     assert np.array_equal(many[1].history.force, still.history.force)
 
 
+@pytest.mark.slow
 def test_a_length_query_is_answered_by_it_or_by_the_fe_with_the_reason(lengths_model):
     from rom.query import query_length
 
@@ -119,6 +125,7 @@ def test_a_length_query_is_answered_by_it_or_by_the_fe_with_the_reason(lengths_m
     assert untrusted.source == "rom" and not untrusted.trusted
 
 
+@pytest.mark.slow
 def test_its_validation_scores_every_held_out_mixed_history(lengths_model):
     from fullfe.base.io import read_csv
     from fullfe.muscle.profiles import get_profile
@@ -141,6 +148,7 @@ def test_its_validation_scores_every_held_out_mixed_history(lengths_model):
     assert summary["flagged"] == sum(not t for t in trusted)
 
 
+@pytest.mark.slow
 def test_the_explorer_draws_its_answer_with_the_work_loop(lengths_model, monkeypatch):
     """`pennate explore` beside a model of length histories (``rom/lengths/rom.npz`` next to
     the main ``rom/rom.npz``) loads it; a contraction it trusts is drawn from its answer: the
