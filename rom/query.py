@@ -146,7 +146,7 @@ def query_length(fom: MuscleModel, spec: str, length: str, out: Path, plot: bool
     path = Path(rom_file) if rom_file is not None else lengths_file(out)
     sol, why = None, ISOMETRIC_ONLY
     if path.is_file():
-        rom = load_reductor(path, fom).reduce()
+        rom, _ = load_query_model(fom, path)
         sol = rom.solve(profile, length=moved)
         est = sol.estimate
         if sol.all_converged and est is not None and est.trusted:

@@ -113,35 +113,30 @@ class Session:
 
     def solve(self, profile: Profile) -> Entry:
         """The (cached) reduced solution of ``profile``."""
-        key = self.key(profile)
-        with self.lock:
-            if key in self.cache:
-                self.cache.move_to_end(key)
-                return self.cache[key]
-            t0 = time.perf_counter()
-            sol = self.rom.solve(profile)
-            entry = Entry(key, profile, sol, envelope_warnings(profile, self.meta, self.rom.times),
-                          time.perf_counter() - t0)
-            self.cache[key] = entry
-            while len(self.cache) > self.cache_size:
-                self.cache.popitem(last=False)
-        return entry
+        return self._cached(self.key(profile), profile, self.rom, self.meta)
 
     def solve_length(self, profile: Profile, length: LengthHistory) -> Entry | None:
         """The (cached) answer of the reduced model of length histories to ``profile`` under
         ``length`` (None without that model)."""
         if self.lengths is None:
             return None
-        key = self.length_key(profile, length)
+        return self._cached(self.length_key(profile, length), profile, self.lengths,
+                            {"envelope": self.lengths.reductor.envelope}, length)
+
+    def _cached(self, key: str, profile: Profile, model: ReducedModel, meta: dict,
+                length: LengthHistory | None = None) -> Entry:
+        """The cache's entry of ``key``, solved by ``model`` on first use (one solve at a
+        time: the compiled solve is shared); the oldest entries beyond :attr:`cache_size`
+        are dropped."""
         with self.lock:
             if key in self.cache:
                 self.cache.move_to_end(key)
                 return self.cache[key]
             t0 = time.perf_counter()
-            sol = self.lengths.solve(profile, length=length)
-            entry = Entry(key, profile, sol, envelope_warnings(profile, {
-                "envelope": self.lengths.reductor.envelope}, self.lengths.times),
-                time.perf_counter() - t0, length=length, model=self.lengths)
+            sol = model.solve(profile) if length is None else model.solve(profile, length=length)
+            entry = Entry(key, profile, sol, envelope_warnings(profile, meta, model.times),
+                          time.perf_counter() - t0, length=length,
+                          model=None if model is self.rom else model)
             self.cache[key] = entry
             while len(self.cache) > self.cache_size:
                 self.cache.popitem(last=False)

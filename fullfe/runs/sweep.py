@@ -94,8 +94,9 @@ def run_sweep(profiles: list[Profile], cfg: dict, out: Path, jobs: int | None = 
 
     model = build_model(cfg)
     lengths = each_length(length, profiles)
-    for ln in {id(x): x for x in lengths if x is not None}.values():  # one clear error
-        check_length(ln, model.geometry, cfg)  # ... before any run
+    for ln in lengths:  # a bad length history: one clear error before any run
+        if ln is not None:
+            check_length(ln, model.geometry, cfg)
     outputs = check_outputs(outputs)  # None: all, and a folder with fewer is not complete
     out = Path(out)
     remove_stale_staging(fe_folder(out))  # this host's staging folders of a killed run
