@@ -348,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--config", default=None, help="the configuration of the FE results")
     tr.add_argument("--lengths", action="store_true",
                     help="train the reduced model of length histories instead (its own FE "
-                         "runs under FROM/rom/lengths), and validate it on 20 held-out mixed "
+                         "runs under FROM/rom/lengths), and validate it on 40 held-out mixed "
                          "histories")
     tr.add_argument("--jobs", type=int, default=None,
                     help="processes for the FE runs (default: the usable CPUs)")

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rom.estimate.indicator import FEATURES
+from rom.estimate.indicator import FEATURES, ISOMETRIC_FEATURES
 from rom.estimate.trust import GROUPS
 
 REGRESSIONS = (("log_hyper", "log_basis", "log_rate"), ("log_rate", "falling", "cutbacks"))
@@ -58,21 +58,23 @@ MIN_HISTORIES = max(len(fs) for fs in REGRESSIONS) + 3
 FLOOR = 1e-8  # errors below this are round-off: the regression's floor
 
 
-def _design(X: np.ndarray, features) -> np.ndarray:
+def _design(X: np.ndarray, features, names=FEATURES) -> np.ndarray:
+    """The regression's design matrix (a column of ones, then ``features``) of the rows of
+    ``X``, whose columns are the features ``names``."""
     X = np.atleast_2d(np.asarray(X, dtype=float))
-    return np.column_stack([np.ones(len(X)), X[:, [FEATURES.index(f) for f in features]]])
+    return np.column_stack([np.ones(len(X)), X[:, [names.index(f) for f in features]]])
 
 
 FILL = ("log_hyper", "log_basis", "log_rate", "max_evaluations")
 """The features whose space the calibration histories are picked to fill."""
 
 
-def space_filling(existing: np.ndarray, pool: np.ndarray, k: int) -> list[int]:
+def space_filling(existing: np.ndarray, pool: np.ndarray, k: int, fill=FILL) -> list[int]:
     """Indices of ``k`` rows of ``pool`` (features, (n, len(FEATURES))) picked one by one as
-    the farthest (Euclidean, in :data:`FILL`, each standardised by the spread of both sets)
+    the farthest (Euclidean, in ``fill``, each standardised by the spread of both sets)
     from ``existing`` and the picks so far: a maximin design over what the candidates
     offer. Deterministic; a tie (equal distances) goes to the first."""
-    cols = [FEATURES.index(f) for f in FILL]
+    cols = [FEATURES.index(f) for f in fill]
     pool = np.asarray(pool, dtype=float)[:, cols]
     existing = np.asarray(existing, dtype=float).reshape(-1, len(FEATURES))[:, cols]
     both = np.vstack([existing, pool])
@@ -109,33 +111,45 @@ def conformal_quantile(residuals: np.ndarray, alpha: float = ALPHA) -> float:
 
 @dataclass
 class ErrorModel:
-    """The calibrated error model: per regression and group the coefficients and ``delta``."""
+    """The calibrated error model: per regression and group the coefficients and ``delta``;
+    ``regressions``: the features of each (:data:`REGRESSIONS` by default), ``features``: the
+    columns of ``X`` (:data:`~rom.estimate.indicator.FEATURES`)."""
 
-    X: np.ndarray  # (n, len(FEATURES)) calibration features
+    X: np.ndarray  # (n, len(features)) calibration features
     Y: np.ndarray  # (n, len(GROUPS)) log10 true errors
-    coef: np.ndarray  # (len(REGRESSIONS), len(GROUPS), 1 + features of the regression)
-    delta: np.ndarray  # (len(REGRESSIONS), len(GROUPS)) conformal LOO quantiles (log10)
+    coef: np.ndarray  # (len(regressions), len(GROUPS), 1 + features of a regression)
+    delta: np.ndarray  # (len(regressions), len(GROUPS)) conformal LOO quantiles (log10)
+    regressions: tuple = REGRESSIONS
+    features: tuple = FEATURES
 
     @classmethod
-    def fit(cls, X: np.ndarray, errors: np.ndarray) -> ErrorModel:
-        """Calibrate on features ``X`` (n, len(FEATURES)) and true errors (n, len(GROUPS))."""
+    def fit(cls, X: np.ndarray, errors: np.ndarray, regressions=REGRESSIONS) -> ErrorModel:
+        """Calibrate on features ``X`` (n, len(FEATURES)) and true errors (n, len(GROUPS)),
+        with the regressions ``regressions`` (each a tuple of feature names, all as long)."""
         X, errors = np.asarray(X, dtype=float), np.asarray(errors, dtype=float)
-        if X.shape[0] < MIN_HISTORIES:
-            raise ValueError(f"the error model needs at least {MIN_HISTORIES} calibration "
+        regressions = tuple(tuple(fs) for fs in regressions)
+        if len({len(fs) for fs in regressions}) != 1 or not all(
+                f in FEATURES for fs in regressions for f in fs):
+            raise ValueError(f"regressions must be tuples of as many features of {FEATURES}, "
+                             f"got {regressions}")
+        least = max(len(fs) for fs in regressions) + 3
+        if X.shape[0] < least:
+            raise ValueError(f"the error model needs at least {least} calibration "
                              f"histories, got {X.shape[0]}")
         Y = np.log10(np.maximum(errors, FLOOR))
         coef, delta = [], []
-        for features in REGRESSIONS:
+        for features in regressions:
             A = _design(X, features)
             coef.append(np.linalg.lstsq(A, Y, rcond=None)[0].T)
             delta.append([conformal_quantile(loo_residuals(A, Y[:, g]))
                           for g in range(Y.shape[1])])
-        return cls(X, Y, np.array(coef), np.array(delta))
+        return cls(X, Y, np.array(coef), np.array(delta), regressions)
 
     def bounds(self, x: np.ndarray) -> np.ndarray:
-        """(len(REGRESSIONS), len(GROUPS)): each regression's log10 estimate and log10 upper
-        bound, stacked ``(estimates, uppers)``."""
-        mu = np.array([c @ _design(x, fs)[0] for c, fs in zip(self.coef, REGRESSIONS,
+        """(len(regressions), len(GROUPS)): each regression's log10 estimate and log10 upper
+        bound, stacked ``(estimates, uppers)``, of one solve's features ``x`` (in
+        :data:`~rom.estimate.indicator.FEATURES` order)."""
+        mu = np.array([c @ _design(x, fs)[0] for c, fs in zip(self.coef, self.regressions,
                                                                strict=True)])
         return np.stack([mu, mu + self.delta])
 
@@ -159,29 +173,44 @@ class ErrorModel:
         x = np.asarray(x, dtype=float)
         out = []
         for f, what in RANGE.items():
-            j = FEATURES.index(f)
-            top = float(np.max(self.X[:, j]))
-            if x[j] > top:
-                out.append(f"{what} {x[j]:.3g} beyond the calibrated range (at most {top:.3g})")
+            top = float(np.max(self.X[:, self.features.index(f)]))
+            if x[FEATURES.index(f)] > top:
+                out.append(f"{what} {x[FEATURES.index(f)]:.3g} beyond the calibrated range "
+                           f"(at most {top:.3g})")
         return out
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Plain arrays to save (:meth:`from_arrays` reads them back)."""
+        """Plain arrays to save (:meth:`from_arrays` reads them back, with :meth:`names`)."""
         return {"cal_X": self.X, "cal_Y": self.Y, "cal_coef": self.coef,
                 "cal_delta": self.delta}
 
+    def names(self) -> dict[str, list]:
+        """The feature names of ``X``'s columns and of each regression (plain JSON, saved
+        with the arrays)."""
+        return {"features": list(self.features),
+                "regressions": [list(fs) for fs in self.regressions]}
+
     @classmethod
-    def from_arrays(cls, a) -> ErrorModel | None:
-        """The error model saved in ``a``, or None where there is none of this kind (a file
-        without one, or with an older kind of error model: its answers are not trusted)."""
+    def from_arrays(cls, a, names: dict | None = None) -> ErrorModel | None:
+        """The error model saved in ``a`` with its :meth:`names`, or None where there is
+        none of this kind (a file without one, or with an older kind of error model: its
+        answers are not trusted). A file saved before the names were recorded holds
+        :data:`REGRESSIONS` over :data:`~rom.estimate.indicator.ISOMETRIC_FEATURES`."""
         if "cal_coef" not in a or np.asarray(a["cal_coef"]).ndim != 3:
             return None
+        names = names or {}
+        regs = tuple(tuple(str(f) for f in fs) for fs in names.get("regressions", REGRESSIONS))
+        names = tuple(str(f) for f in names.get("features", ISOMETRIC_FEATURES))
+        unknown = sorted({f for fs in regs for f in fs} - set(names)) + sorted(
+            set(RANGE) - set(names))
+        if unknown:
+            raise ValueError(f"the error model uses features it does not record: {unknown}")
         model = cls(*(np.asarray(a[k], dtype=float)
-                      for k in ("cal_X", "cal_Y", "cal_coef", "cal_delta")))
-        want = (len(REGRESSIONS), model.Y.shape[1])
+                      for k in ("cal_X", "cal_Y", "cal_coef", "cal_delta")), regs, names)
+        want = (len(regs), model.Y.shape[1])
         if (model.coef.shape[:2] != want or model.delta.shape != want
-                or model.coef.shape[2] != 1 + max(len(f) for f in REGRESSIONS)
-                or model.X.shape != (model.Y.shape[0], len(FEATURES))):
+                or model.coef.shape[2] != 1 + max(len(f) for f in regs)
+                or model.X.shape != (model.Y.shape[0], len(names))):
             raise ValueError(f"the error model's arrays have inconsistent shapes: coef "
                              f"{model.coef.shape}, delta {model.delta.shape}, X {model.X.shape}")
         return model

@@ -103,17 +103,27 @@ def length_envelope(histories) -> dict[str, float]:
     return {k: (min if k == "dL_min" else max)(m[k] for m in ms) for k in LENGTH_MEASURES}
 
 
-def length_beyond(dL, times: np.ndarray, env: dict) -> list[str]:
+PASSIVE = ("a passive length history (the activation stays at zero): the model of length "
+           "histories is trained and calibrated on active contractions only")
+"""The reason such a model gives for a length history without activation: passively
+stretched, or (shortening) in compression where a real tendon goes slack, it is never
+trained or calibrated on (:func:`rom.training.greedy._score`)."""
+
+
+def length_beyond(dL, times: np.ndarray, env: dict, activation=None) -> list[str]:
     """Why the length history ``dL`` (None: isometric) lies outside the envelope ``env``:
     :data:`ISOMETRIC_ONLY` for a model trained on none, else one line per measure it
-    exceeds."""
+    exceeds, and :data:`PASSIVE` where it moves the grip under an ``activation`` that stays
+    at zero."""
     if dL is None:
         return []
     m = length_measure(dL, times)
+    moves = not (m["dL_rate"] == 0.0 and m["dL_max"] == m["dL_min"] == 0.0)
     if "dL_rate" not in env:
-        return [] if m["dL_rate"] == 0.0 and m["dL_max"] == m["dL_min"] == 0.0 else [
-            ISOMETRIC_ONLY]
+        return [ISOMETRIC_ONLY] if moves else []
     out = []
+    if moves and activation is not None and not np.any(np.asarray(activation) > 0):
+        out.append(PASSIVE)
     if m["dL_min"] < env["dL_min"] * (1 + SLACK) - SLACK:
         out.append(f"shortening to ΔL = {m['dL_min']:.3g} cm, beyond the training's "
                    f"{env['dL_min']:.3g} cm")

@@ -13,8 +13,9 @@ POD modes plus the next ``m``. At the reduced solution :math:`q_k` of every step
 
 Both are divided by the largest force of the solve (N / N), so that they are dimensionless;
 their largest value over time is a feature. With the Newton statistics (evaluations per step,
-cut-backs) and the activation's own features (largest level and rate, the share of time it
-falls, how far it lies outside the training histories' levels and rates), they form the
+cut-backs), the activation's own features (largest level and rate, the share of time it
+falls, how far it lies outside the training histories' levels and rates) and the length
+history's (the grip's largest speed, excursion and reversals), they form the
 input of the calibrated error model (:mod:`rom.estimate.calibration`). The cost is one residual pass
 per step over the indicator points (no tangent, no Newton): measured in ``pennate bench rom``.
 """
@@ -23,11 +24,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from rom.estimate.envelope import length_measure
+
 FEATURES = ("log_hyper", "log_basis", "log_hyper_mean", "log_basis_mean", "max_evaluations",
-            "cutbacks", "peak", "log_rate", "falling", "outside")
+            "cutbacks", "peak", "log_rate", "falling", "outside", "log_speed", "excursion",
+            "dL_turns")
 """The features of one solve, in the order the calibration uses them."""
+ISOMETRIC_FEATURES = FEATURES[:10]
+"""The features of the error models saved before the length history's (an isometric answer's
+length features are :func:`length_features` of none)."""
 
 FLOOR = 1e-12  # below round-off: the logarithms' floor
+SPEED_FLOOR = 1e-3
+"""cm/s: the grip speed below which a history counts as isometric (the floor of
+``log_speed``; a length history's is 0.05 cm/s or more)."""
 
 
 def _log(x: float) -> float:
@@ -48,6 +58,16 @@ def activation_features(activation: np.ndarray, times: np.ndarray, envelope: dic
             "outside": outside}
 
 
+def length_features(dL, times: np.ndarray) -> dict:
+    """The length history's own features (``dL``: ΔL in cm on the grid, None: isometric):
+    the log10 of the grip's largest speed (cm/s, at least :data:`SPEED_FLOOR`), its largest
+    excursion from the reference length (cm) and its reversals
+    (:func:`rom.estimate.envelope.length_measure`)."""
+    m = length_measure(np.zeros(len(times)) if dL is None else dL, times)
+    return {"log_speed": float(np.log10(max(m["dL_rate"], SPEED_FLOOR))),
+            "excursion": max(m["dL_max"], -m["dL_min"]), "dL_turns": m["dL_turns"]}
+
+
 def solve_features(residual: np.ndarray, force: np.ndarray, r: int, iterations: np.ndarray,
                    cutbacks: np.ndarray) -> dict:
     """The indicator's features of one solve from the second cubature's residuals
@@ -62,13 +82,15 @@ def solve_features(residual: np.ndarray, force: np.ndarray, r: int, iterations: 
 
 
 def features(raw: dict, r: int, activation: np.ndarray, times: np.ndarray,
-             envelope: dict) -> dict:
-    """Every feature of :data:`FEATURES` of one solve (``raw``: the solve's saved arrays)."""
+             envelope: dict, dL=None) -> dict:
+    """Every feature of :data:`FEATURES` of one solve (``raw``: the solve's saved arrays;
+    ``dL``: its length history, None: isometric)."""
     if not np.all(np.isfinite(raw["indicator"])):
         raise ValueError("indicator features need a converged solve")
     out = solve_features(raw["indicator"], raw["force"], r, raw["iterations"],
                          raw["cutbacks"])
     out.update(activation_features(activation, times, envelope))
+    out.update(length_features(dL, times))
     return out
 
 

@@ -95,9 +95,9 @@ class ReducedModel:
         out = solve(self.op, jnp.asarray(self.times), jnp.asarray(a), self.control,
                     length=None if dL is None else jnp.asarray(dL))
         out = jax.tree.map(np.asarray, out)
-        sol = self._finish(out, a, time.perf_counter() - t0)
+        sol = self._finish(out, a, time.perf_counter() - t0, dL)
         env = getattr(self.reductor, "envelope", {}) or {}
-        outside = length_beyond(dL, self.times, env)
+        outside = length_beyond(dL, self.times, env, a)
         if outside:  # no calibration covers it
             est = sol.estimate or ErrorEstimate({}, {}, {}, sol.all_converged)
             sol = replace(sol, estimate=ErrorEstimate(
@@ -203,26 +203,27 @@ class ReducedModel:
         means = self.sampler.rois(full)
         return {roi_column(r, q): means[r][q] for r in means for q in QUANTITIES}
 
-    def _finish(self, out: dict, a: np.ndarray, wall: float) -> ReducedSolution:
+    def _finish(self, out: dict, a: np.ndarray, wall: float, dL=None) -> ReducedSolution:
         history = History(self.times, a, out["force"], self.roi_outputs(out["fields"]))
         return ReducedSolution(history, out["q"], out["iterations"], out["cutbacks"],
-                               out["converged"], wall, self.estimate(out, a),
+                               out["converged"], wall, self.estimate(out, a, dL),
                                out.get("tangents"))
 
-    def features(self, out: dict, a: np.ndarray) -> dict | None:
-        """The indicator's features of a converged solve (``out``: its saved arrays), or
-        None without an indicator or when the solve did not converge."""
+    def features(self, out: dict, a: np.ndarray, dL=None) -> dict | None:
+        """The indicator's features of a converged solve (``out``: its saved arrays; ``dL``:
+        its length history, None: isometric), or None without an indicator or when the solve
+        did not converge."""
         if not self.op.indicator or not np.all(out["converged"]):
             return None
         envelope = getattr(self.reductor, "envelope", {}) or {}
-        return features(out, self.n_modes, a, self.times, envelope)
+        return features(out, self.n_modes, a, self.times, envelope, dL)
 
-    def estimate(self, out: dict, a: np.ndarray) -> ErrorEstimate | None:
+    def estimate(self, out: dict, a: np.ndarray, dL=None) -> ErrorEstimate | None:
         """The solve's :class:`~rom.estimate.trust.ErrorEstimate`: not converged, uncalibrated, or
         the calibrated error model's estimates and bounds (None without an indicator)."""
         if not self.op.indicator:
             return None
-        f = self.features(out, a)
+        f = self.features(out, a, dL)
         env = getattr(self.reductor, "envelope", {}) or {}
         if f is None:
             return ErrorEstimate.judge({}, {}, {}, False, beyond(a, self.times, env))

@@ -77,6 +77,7 @@ def save_reductor(path: str | Path, reductor: GalerkinReductor, **meta) -> Path:
                       indicator_weights=reductor.indicator[1])
     if getattr(reductor, "error_model", None) is not None:
         arrays.update(reductor.error_model.arrays())
+        info["error_model"] = reductor.error_model.names()
     info = json.loads(json.dumps(info, default=_plain))  # as it will be read back
     info[HASH] = content_hash(info, arrays)
     with atomic_path(path) as tmp:
@@ -141,7 +142,7 @@ def load_reductor(path: str | Path, fom: MuscleModel) -> GalerkinReductor:
 
     red = GalerkinReductor(fom, data["basis"], data["weights"], indicator,
                            lifted=bool(meta.get("lifted", False)))
-    red.error_model = ErrorModel.from_arrays(data) if hashed else None
+    red.error_model = ErrorModel.from_arrays(data, meta.get("error_model")) if hashed else None
     if hashed and red.error_model is None and "cal_X" in data:
         log.warning(f"warning: '{path}' holds an older kind of error model: no answer from it "
                     f"is trusted; retrain it (pennate rom train)")

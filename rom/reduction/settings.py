@@ -43,9 +43,9 @@ class RomSettings:
     the greedy training may add; ``greedy_candidates``: histories it screens;
     ``greedy_per_iteration``: FE runs per iteration (in parallel); ``calibration_runs``: FE runs
     of further candidates that only calibrate the error model; ``length_modes``,
-    ``length_greedy_budget`` and ``length_greedy_per_iteration``: the POD modes, the greedy's
-    FE runs and its runs per iteration of the model of length histories
-    (:mod:`rom.training.lengths`).
+    ``length_greedy_budget``, ``length_greedy_per_iteration`` and ``length_calibration_runs``:
+    the POD modes, the greedy's FE runs, its runs per iteration and the calibration runs of
+    the model of length histories (:mod:`rom.training.lengths`).
     """
 
     training: tuple[str, ...]
@@ -65,6 +65,7 @@ class RomSettings:
     length_modes: int
     length_greedy_budget: int
     length_greedy_per_iteration: int
+    length_calibration_runs: int
 
     def __post_init__(self):
         from fullfe.muscle.profiles import get_profile
@@ -98,6 +99,8 @@ class RomSettings:
         _positive(self.length_greedy_budget, "length_greedy_budget", integer=True, zero=True)
         _positive(self.length_greedy_per_iteration, "length_greedy_per_iteration",
                   integer=True)
+        _positive(self.length_calibration_runs, "length_calibration_runs", integer=True,
+                  zero=True)
 
     @classmethod
     def from_config(cls, cfg: dict[str, Any]) -> RomSettings:

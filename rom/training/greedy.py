@@ -35,7 +35,13 @@ from fullfe.muscle.lengths import get_length, split_contraction
 from fullfe.muscle.profiles import get_profile
 from fullfe.runs.run import is_complete, run_name
 from fullfe.runs.sweep import run_sweep
-from rom.estimate.calibration import MIN_HISTORIES, ErrorModel, space_filling
+from rom.estimate.calibration import (
+    FILL,
+    MIN_HISTORIES,
+    REGRESSIONS,
+    ErrorModel,
+    space_filling,
+)
 from rom.estimate.envelope import beyond, length_beyond
 from rom.estimate.errors import output_errors, summary
 from rom.estimate.indicator import FEATURES, vector
@@ -141,35 +147,59 @@ def _score(sol, model: ErrorModel | None) -> float:
     return max(upper[g] / GROUP_TARGETS[g] for g in GROUPS)
 
 
-def error_model(state: GreedyState) -> ErrorModel | None:
-    """The error model of the calibration pairs so far (None with fewer than
-    :data:`~rom.estimate.calibration.MIN_HISTORIES`)."""
-    if len(state.X) < MIN_HISTORIES:
+def below_calibration(sol, model: ErrorModel) -> list[str]:
+    """The indicators of the screened answer ``sol`` that lie below every calibration
+    pair's: there the error model's score is extrapolation (the greedy's first models can be
+    far worse than its last, so their pairs can all lie above what the last one shows), and
+    a score within the targets is no reason to stop."""
+    x = vector(sol.estimate.indicators)
+    out = []
+    for f in ("log_hyper", "log_basis"):
+        low = float(np.min(model.X[:, model.features.index(f)]))
+        if x[FEATURES.index(f)] < low:
+            out.append(f"{f} {x[FEATURES.index(f)]:.2f} < the calibration's {low:.2f}")
+    return out
+
+
+def error_model(state: GreedyState, regressions=REGRESSIONS, only=None) -> ErrorModel | None:
+    """The error model of the calibration pairs so far (``only``: of the histories of these
+    names alone), with ``regressions``; None with fewer than
+    :data:`~rom.estimate.calibration.MIN_HISTORIES`."""
+    keep = [i for i, n in enumerate(state.names) if only is None or n in only]
+    if len(keep) < MIN_HISTORIES:
         return None
-    return ErrorModel.fit(np.stack(state.X), np.stack(state.E))
+    return ErrorModel.fit(np.stack([state.X[i] for i in keep]),
+                          np.stack([state.E[i] for i in keep]), regressions)
 
 
-def calibrate(reductor, state: GreedyState, meta: dict) -> None:
-    """Attach the error model of all the calibration pairs to ``reductor`` and record its
-    histories and conformal quantiles in ``meta``; with too few pairs, none (every answer
-    untrusted: a warning says so)."""
-    reductor.error_model = error_model(state)
+def calibrate(reductor, state: GreedyState, meta: dict, regressions=REGRESSIONS,
+              only=None) -> None:
+    """Attach the error model of the calibration pairs (``only``: of these histories alone;
+    ``regressions``: as :meth:`~rom.estimate.calibration.ErrorModel.fit`'s) to ``reductor``
+    and record its histories and conformal quantiles in ``meta``; with too few pairs, none
+    (every answer untrusted: a warning says so)."""
+    reductor.error_model = error_model(state, regressions, only)
+    names = [n for n in state.names if only is None or n in only]
     if reductor.error_model is None:
-        log.warning(f"only {len(state.X)} histories to calibrate the error model on (at least "
+        log.warning(f"only {len(names)} histories to calibrate the error model on (at least "
                     f"{MIN_HISTORIES}): no error estimates, every answer will be untrusted")
         return
-    meta["calibration"] = {"histories": state.names, "delta_log10": [
+    meta["calibration"] = {"histories": names, "delta_log10": [
         dict(zip(GROUPS, row, strict=True)) for row in reductor.error_model.delta.tolist()]}
 
 
 def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
            cache: dict | None = None, jobs: int | None = None, pool: list[str] | None = None,
-           where: str = "greedy"):
+           where: str = "greedy", extrapolated_stop: bool = True):
     """Run the weak greedy; returns ``(reductor, meta, state)``, the reductor of the final
     training set with its error model attached. ``jobs``: processes for an iteration's FE
     runs (None: one per run, up to the CPUs; 1: in this process). ``pool``: the candidates
     (default :func:`candidate_specs`; contraction specs ``'<activation>+<length>'`` move the
-    grip), their FE runs under ``out/rom/<where>``."""
+    grip), their FE runs under ``out/rom/<where>``. ``extrapolated_stop=False``: no stop on
+    scores the error model extrapolates (:func:`below_calibration`); the main job's greedy
+    keeps it (its model and Table-4 figures as they were: there its pairs lie within 0.1
+    decade of the last candidates', and the four FE runs going on added were within p 1.1 %),
+    the model of length histories' does not (its first pairs lay far above its last model)."""
     state, cache = GreedyState(list(seed)), {} if cache is None else cache
     pool = list(candidate_specs(settings.greedy_candidates) if pool is None else pool)
     spent = 0
@@ -185,9 +215,15 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
         worst = sorted(pool, key=lambda s: -scores[s])
         k = min(settings.greedy_per_iteration, settings.greedy_budget - spent)
         if reductor.error_model is not None and scores[worst[0]] <= 1.0:
-            log.info(f"greedy: every candidate within its targets (worst {worst[0]}: "
-                     f"{scores[worst[0]]:.2f} of its bound): done")
-            break
+            below = ([] if extrapolated_stop else
+                     below_calibration(sols[worst[0]], reductor.error_model))
+            if not below:
+                log.info(f"greedy: every candidate within its targets (worst {worst[0]}: "
+                         f"{scores[worst[0]]:.2f} of its bound): done")
+                break
+            log.info(f"greedy: every candidate within its targets by an error model that "
+                     f"extrapolates (worst {worst[0]}: {scores[worst[0]]:.2f} of its bound; "
+                     f"{', '.join(below)}): going on")
         picks = worst[:k]
         _add(fom, rom_folder(out, where), state, picks, sols, scores, jobs)
         pool = [s for s in pool if s not in picks]
@@ -211,7 +247,7 @@ def add_pair(state: GreedyState, sol, snap: Snapshots, name: str) -> bool:
 
 def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: GreedyState,
                      jobs: int | None = None, pool: list[str] | None = None,
-                     where: str = "calibration") -> list[str]:
+                     where: str = "calibration", fill=FILL, alone: bool = False) -> list[str]:
     """FE runs of ``[rom] calibration_runs`` candidates the greedy did not run, picked to fill
     the error model's feature space (:func:`rom.estimate.calibration.space_filling`, from the pairs
     the greedy has) among those inside the training envelope that converged and activate:
@@ -219,7 +255,9 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     greedy's pairs come from its earlier iterations). So the calibration histories are
     spread like the histories a user asks about, not the worst of them, and no near-tie of
     scores decides the picks. Written under ``out/rom/calibration``; returns the histories
-    added (``pool``, ``where``: as :func:`greedy`'s)."""
+    added (``pool``, ``where``: as :func:`greedy`'s). ``fill``: the features the picks
+    spread over; ``alone``: spread among themselves, not from the greedy's pairs (an error
+    model calibrated on these runs alone)."""
     done = {e["candidate"] for e in state.log}
     pool = candidate_specs(settings.greedy_candidates) if pool is None else pool
     pool = [s for s in pool if s not in done]
@@ -233,9 +271,10 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
                                     env)]
     if not usable:
         return []
-    existing = np.stack(state.X) if state.X else np.empty((0, len(FEATURES)))
+    existing = (np.stack(state.X) if state.X and not alone
+                else np.empty((0, len(FEATURES))))
     X = np.stack([vector(sols[s].estimate.indicators) for s in usable])
-    picks = [usable[i] for i in space_filling(existing, X, settings.calibration_runs)]
+    picks = [usable[i] for i in space_filling(existing, X, settings.calibration_runs, fill)]
     added = []
     for spec, name, snap in fe_runs(fom, rom_folder(out, where), picks, jobs, "calibration"):
         if add_pair(state, sols[spec], snap, name):

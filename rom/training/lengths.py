@@ -12,8 +12,10 @@ greedy, envelope and error model all see length histories:
 2. the weak greedy (:func:`rom.training.greedy.greedy`) over :func:`candidate_contractions`,
    the activation candidates each paired with a length candidate, with ``[rom]
    length_modes`` POD modes;
-3. the calibration runs of further candidates, then the error model of those and of the
-   greedy's pairs (as the main job's model is calibrated);
+3. the ``[rom] length_calibration_runs`` calibration runs of further candidates, spread over
+   :data:`LENGTH_FILL`, and the error model (:data:`LENGTH_REGRESSIONS`) of those alone: the
+   final model's own answers (the greedy's pairs are of its earlier models, far worse on
+   the length families the seeds lack, which a regression on the history cannot tell apart);
 4. the validation (:func:`validate_lengths`): :func:`validation_contractions`, mixed histories
    none of whose activation or length is a candidate's, FE against the reduced answer.
 
@@ -62,6 +64,17 @@ LENGTH_VALIDATION = (
 their range."""
 
 
+LENGTH_REGRESSIONS = (("log_hyper", "log_basis", "log_rate"),
+                      ("log_rate", "log_speed", "excursion"))
+"""The error model's regressions [choice]: the indicator's, as the main model's, and the
+history's, on the activation's largest rate and the grip's largest speed and excursion (what
+the viscous and f_V errors grow with; :mod:`rom.estimate.calibration`)."""
+LENGTH_FILL = ("log_hyper", "log_basis", "log_rate", "log_speed", "excursion")
+"""The features the calibration runs are picked to fill [choice]: the indicator's, the
+activation's rate and the grip's speed and excursion, so that every length family is
+calibrated on."""
+
+
 def _paired(activations: list[str], lengths: tuple[str, ...]) -> list[str]:
     """``'<activation>+<length>'`` specs, the lengths taken in turn."""
     return [f"{a}+{lengths[i % len(lengths)]}" for i, a in enumerate(activations)]
@@ -77,7 +90,7 @@ def candidate_contractions(n: int) -> list[str]:
                                                       + LENGTH_CANDIDATES[:3])
 
 
-def validation_contractions(n: int = 20) -> list[str]:
+def validation_contractions(n: int = 40) -> list[str]:
     """``n`` validation histories: the activation validation histories
     (:func:`validation_specs`) each under a validation length history in turn."""
     return _paired(validation_specs(n), LENGTH_VALIDATION)
@@ -125,17 +138,20 @@ def train_lengths(fom, out: Path, settings: RomSettings | None = None,
                                 greedy_budget=settings.length_greedy_budget,
                                 greedy_per_iteration=settings.length_greedy_per_iteration)
     reductor, meta, state = greedy(fom, out, settings, seed, jobs=jobs, pool=pool,
-                                   where=f"{FOLDER}/greedy")
-    meta["calibration_runs"] = calibration_runs(fom, out, settings, reductor, state, jobs=jobs,
-                                                pool=pool, where=f"{FOLDER}/calibration")
-    calibrate(reductor, state, meta)
+                                   where=f"{FOLDER}/greedy", extrapolated_stop=False)
+    settings = settings.replace(calibration_runs=settings.length_calibration_runs)
+    runs = calibration_runs(fom, out, settings, reductor, state, jobs=jobs, pool=pool,
+                            where=f"{FOLDER}/calibration", fill=LENGTH_FILL, alone=True)
+    meta["calibration_runs"] = runs
+    calibrate(reductor, state, meta, LENGTH_REGRESSIONS, only=set(runs))
     save_reductor(path, reductor, settings_key=key, **meta)
+    calibrated = meta.get("calibration", {}).get("histories", [])
     log.info(f"saved {path}: {reductor.basis.shape[1]} modes, {reductor.n_points} points, "
-             f"error model calibrated on {len(state.names)} histories")
+             f"error model calibrated on {len(calibrated)} histories")
     return path
 
 
-def validate_lengths(fom, out: Path, n: int = 20, jobs: int | None = None) -> dict:
+def validate_lengths(fom, out: Path, n: int = 40, jobs: int | None = None) -> dict:
     """The model of length histories against the FE on :func:`validation_contractions`:
     ``OUT/rom/lengths/validation/validation.csv`` and ``summary.json``
     (:func:`rom.training.validate.validate`); returns the summary."""

@@ -16,7 +16,7 @@ from rom.estimate.calibration import (
     space_filling,
 )
 from rom.estimate.envelope import beyond, envelope, turns
-from rom.estimate.indicator import FEATURES
+from rom.estimate.indicator import FEATURES, ISOMETRIC_FEATURES, SPEED_FLOOR, length_features
 from rom.estimate.trust import GROUPS
 
 
@@ -114,7 +114,7 @@ def test_calibrated_range_and_arrays():
     x[FEATURES.index("max_evaluations")] = X[:, FEATURES.index("max_evaluations")].max() + 5
     why = model.beyond(x)
     assert len(why) == 2 and any("cut-backs" in w for w in why)
-    again = ErrorModel.from_arrays(model.arrays())
+    again = ErrorModel.from_arrays(model.arrays(), model.names())
     assert again.predict(X[0]) == model.predict(X[0])
     assert ErrorModel.from_arrays({"cal_X": X, "cal_theta": np.ones((3, 3))}) is None
     bad = dict(model.arrays(), cal_delta=np.ones((2, 2)))
@@ -122,6 +122,43 @@ def test_calibrated_range_and_arrays():
         ErrorModel.from_arrays(bad)
     with pytest.raises(ValueError, match=f"at least {MIN_HISTORIES}"):
         ErrorModel.fit(X[:-1], E[:-1])
+
+
+def test_a_model_with_its_own_regressions_keeps_them_and_an_older_file_still_loads():
+    """The model of length histories regresses on the grip's features: its regressions are
+    saved with it and used again on load; an error model saved before the length features
+    (ten columns, no regressions recorded) loads as the isometric one it is, and bounds a
+    solve of today's features exactly as it did."""
+    rng = np.random.default_rng(3)
+    X, E = _draw(12, rng)
+    regs = (REGRESSIONS[0], ("log_rate", "log_speed", "excursion"))
+    model = ErrorModel.fit(X, E, regs)
+    A = np.column_stack([np.ones(12), X[:, [FEATURES.index(f) for f in regs[1]]]])
+    np.testing.assert_allclose(model.coef[1], np.linalg.lstsq(A, np.log10(E), rcond=None)[0].T)
+    again = ErrorModel.from_arrays(model.arrays(), model.names())
+    assert again.regressions == regs and again.predict(X[0]) == model.predict(X[0])
+    assert all(np.issubdtype(a.dtype, np.number) for a in model.arrays().values())
+    iso = ErrorModel.fit(X, E)
+    old = dict(iso.arrays(), cal_X=X[:, :len(ISOMETRIC_FEATURES)])
+    loaded = ErrorModel.from_arrays(old)
+    assert loaded.features == ISOMETRIC_FEATURES and loaded.regressions == REGRESSIONS
+    assert loaded.predict(X[1]) == iso.predict(X[1]) and loaded.beyond(X[1]) == iso.beyond(X[1])
+    with pytest.raises(ValueError, match="tuples of as many features"):
+        ErrorModel.fit(X, E, (REGRESSIONS[0], ("log_rate", "nonsense", "falling")))
+    with pytest.raises(ValueError, match="does not record"):
+        ErrorModel.from_arrays(old, {"regressions": regs})
+
+
+def test_length_features_of_the_grip():
+    t = np.linspace(0.0, 1.0, 101)
+    from fullfe.muscle.lengths import get_length
+
+    iso = length_features(None, t)
+    assert iso == {"log_speed": np.log10(SPEED_FLOOR), "excursion": 0.0, "dL_turns": 0.0}
+    ramp = length_features(get_length("ramp:v=-0.5,onset=0.5")(t), t)
+    assert ramp["log_speed"] == pytest.approx(np.log10(0.5))
+    assert ramp["excursion"] == pytest.approx(0.25) and ramp["dL_turns"] == 0
+    assert length_features(get_length("sine:amp=0.05,f=2")(t), t)["dL_turns"] == 4
 
 
 def test_turns_count_reversals_of_the_named_families():
@@ -180,3 +217,35 @@ def test_validation_coverage_counts_no_bound_as_covering():
     b = bounds([row(1e-3, 2e-3), row(1e-3, 5e-4), row(1e-3, np.inf), row(0.0, 1e-3)])
     assert b["force"] == {"histories": 3, "outside": 1, "coverage": pytest.approx(2 / 3),
                           "median_effectivity": 2.0, "max_finite_effectivity": 2.0}
+
+
+def test_the_greedy_stops_only_where_its_error_model_is_not_extrapolating():
+    """A screened answer whose indicators lie below every calibration pair's is scored by
+    extrapolation: the greedy does not stop on it (the model of length histories' first
+    pairs were 20-130 % off, its third model's candidates all far below them). And an error
+    model of some pairs alone is that of those pairs."""
+    from types import SimpleNamespace
+
+    from rom.training.greedy import GreedyState, below_calibration, error_model
+
+    rng = np.random.default_rng(5)
+    X, E = _draw(14, rng)
+    model = ErrorModel.fit(X, E)
+    ih, ib = FEATURES.index("log_hyper"), FEATURES.index("log_basis")
+
+    def screened(hyper, basis):
+        x = X[0].copy()
+        x[ih], x[ib] = hyper, basis
+        found = dict(zip(FEATURES, x, strict=True))
+        return SimpleNamespace(estimate=SimpleNamespace(indicators=found))
+
+    assert below_calibration(screened(X[:, ih].min(), X[:, ib].min()), model) == []
+    why = below_calibration(screened(X[:, ih].min() - 1.0, X[:, ib].max()), model)
+    assert len(why) == 1 and why[0].startswith("log_hyper")
+    assert len(below_calibration(screened(-20.0, -20.0), model)) == 2
+    state = GreedyState([], X=list(X), E=list(E), names=[f"h{i}" for i in range(14)])
+    some = {f"h{i}" for i in range(3, 14)}
+    alone = error_model(state, only=some)
+    np.testing.assert_array_equal(alone.X, X[3:])
+    assert alone.predict(X[0]) == ErrorModel.fit(X[3:], E[3:]).predict(X[0])
+    assert error_model(state, only={"h1", "h2"}) is None  # too few pairs

@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from fullfe.muscle.lengths import get_length, split_contraction
-from rom.estimate.envelope import ISOMETRIC_ONLY, length_beyond, length_envelope
+from rom.estimate.envelope import ISOMETRIC_ONLY, PASSIVE, length_beyond, length_envelope
 from tests.conftest import coarse_config
 
 ROM = {"modes": 8, "indicator_modes": 4, "length_greedy_budget": 2, "length_modes": 8,
        "greedy_candidates": 9, "length_greedy_per_iteration": 2, "calibration_runs": 9,
+       "length_calibration_runs": 9,
        "training": ["L_A0.5", "NL10_A0.5", "NL10_A1.0"]}
 
 
@@ -41,6 +42,9 @@ def test_the_length_envelope_bounds_extremes_speed_and_reversals():
     assert any("shortening to" in r for r in length_beyond(-ramp, t, env))
     assert any("reversals" in r for r in length_beyond(get_length("sine:amp=0.1,f=1")(t), t,
                                                        env))
+    passive = length_beyond(ramp, t, env, activation=np.zeros_like(t))
+    assert passive == [PASSIVE] and length_beyond(ramp, t, env, activation=t) == []
+    assert length_beyond(np.zeros_like(t), t, env, activation=np.zeros_like(t)) == []
     iso = {"A0": 1.0, "rate": 1.0, "turns": 0.0}  # a model trained on isometric histories
     assert length_beyond(ramp, t, iso) == [ISOMETRIC_ONLY]
     assert length_beyond(np.zeros_like(t), t, iso) == []
