@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import time
 from collections.abc import Mapping
 from dataclasses import replace
@@ -95,7 +96,8 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
         from analysis.figures.paper import all_figures
 
         with phase("report: the paper's figures"):
-            paths = [p for p in all_figures(results, build_model(cfg), dest)
+            paths = [p for p in all_figures(results, build_model(cfg), dest, source=out,
+                                            jobs=len(os.sched_getaffinity(0)))
                      if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     with phase("report: the reduced model's tables, figures and trust"):

@@ -185,25 +185,71 @@ def fig3_force(results: Mapping[str, Result]):
     return fig
 
 
-def all_figures(results: Mapping[str, Result], model, outdir: Path) -> list[Path]:
-    """Make every figure and save it as ``outdir/fig<N>.png`` and ``.pdf`` (with progress)."""
+def _figure(number: int, results: Mapping[str, Result], model=None, cfg=None):
+    """Figure ``number`` of the paper's set (the model only for Fig. 1, its configuration for
+    Fig. 2)."""
     from analysis.figures.summary import summary_figure
+
+    if number == 0:
+        return summary_figure(results)
+    if number == 1:
+        return fig1_model(model, float(model.cfg["time"]["duration"]))
+    if number == 2:
+        return fig2_fibre(cfg if cfg is not None else model.cfg)
+    if number == 3:
+        return fig3_force(results)
+    if number in LINE_FIGURES:
+        q, levels = LINE_FIGURES[number]
+        return line_figure(results, q, levels, number)
+    return pairs_figure(results, PAIR_FIGURES[number], number)
+
+
+NUMBERS = (0, 1, 2, 3, *LINE_FIGURES, *PAIR_FIGURES)
+"""The figures :func:`all_figures` makes, in its order."""
+_LOADED: dict = {}  # a figure worker's results, loaded once per process
+
+
+def _load(source: str) -> None:
+    from analysis.findings.results import load_all
+
+    _LOADED["results"] = load_all(Path(source), "fe")
+
+
+def _draw(number: int, cfg: dict, outdir: str) -> list[Path]:
+    """In a worker process: figure ``number`` of the results it loaded, saved."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    return save(_figure(number, _LOADED["results"], cfg=cfg), Path(outdir) / f"fig{number:02d}")
+
+
+def all_figures(results: Mapping[str, Result], model, outdir: Path, source: Path | None = None,
+                jobs: int = 1, numbers=NUMBERS) -> list[Path]:
+    """Make every figure (``numbers``: these) and save it as ``outdir/fig<N>.png`` and
+    ``.pdf`` (with progress). ``jobs`` > 1 and ``source`` (the output folder ``results`` were
+    loaded from): all but Fig. 1 (the model's) drawn in that many processes, each loading the
+    results itself."""
     from fullfe.base.progress import Progress
 
     outdir = Path(outdir)
-    made = [
-        (0, lambda: summary_figure(results)),
-        (1, lambda: fig1_model(model, float(model.cfg["time"]["duration"]))),
-        (2, lambda: fig2_fibre(model.cfg)),
-        (3, lambda: fig3_force(results)),
-    ]
-    for number, (q, levels) in LINE_FIGURES.items():
-        made.append((number, lambda q=q, lv=levels, n=number: line_figure(results, q, lv, n)))
-    for number, A0 in PAIR_FIGURES.items():
-        made.append((number, lambda a=A0, n=number: pairs_figure(results, a, n)))
-    paths = []
-    with Progress(len(made), "figures") as bar:
-        for number, make in made:
-            paths += save(make(), outdir / f"fig{number:02d}")
-            bar.advance(f"fig{number:02d}")
-    return paths
+    paths: dict[int, list[Path]] = {}
+    with Progress(len(numbers), "figures") as bar:
+        if jobs > 1 and source is not None:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"),
+                                     initializer=_load, initargs=(str(source),)) as pool:
+                todo = {pool.submit(_draw, n, model.cfg, str(outdir)): n
+                        for n in numbers if n != 1}
+                if 1 in numbers:
+                    paths[1] = save(_figure(1, results, model), outdir / "fig01")
+                    bar.advance("fig01")
+                for done in as_completed(todo):
+                    paths[todo[done]] = done.result()
+                    bar.advance(f"fig{todo[done]:02d}")
+        else:
+            for number in numbers:
+                paths[number] = save(_figure(number, results, model), outdir / f"fig{number:02d}")
+                bar.advance(f"fig{number:02d}")
+    return [p for n in numbers for p in paths[n]]

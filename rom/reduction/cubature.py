@@ -169,10 +169,12 @@ def _point_rows(f, phi):
 TRANSPOSE_BLOCK = 256  # points per block of the cast-and-transpose (cache-sized)
 
 
-def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
+def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]],
+               columns: np.ndarray | None = None):
     """The normal equations of the fit: the Gram of the scaled point columns (its upper
     triangle: what :func:`rom.reduction.nnls.greedy_nnls` reads) and the right side (both over every
-    point of every group, in :func:`all_points` order).
+    point of every group, in :func:`all_points` order; ``columns``: over these points alone,
+    indices in that order, while the target is still every point's sum).
 
     Per history the point rows (state, block, mode) are cast to float64 (the sums need it)
     and transposed into one buffer block by block, scaled in place by each (state, block)'s
@@ -181,6 +183,9 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
     dofs = element_dofs(fom.mesh)
     phis = [basis_full[dofs[e]].astype(np.float32) for _, _, e, _ in groups]  # (P, 8, r)
     n, r = sum(p.shape[0] for p in phis), phis[0].shape[2]
+    cols = None if columns is None else np.asarray(columns)
+    if cols is not None:
+        n = cols.size
     gram, rhs, bb = np.zeros((n, n), order="F"), np.zeros(n), 0.0
     total = sum(f[0].shape[0] for f in forces)
     thin = max(1, int(np.ceil(total / MAX_STATES)))
@@ -197,6 +202,8 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
         if buf.size < used.size * n:  # one buffer for all histories: no new pages each
             buf = np.empty(used.size * n)
         G = buf[:used.size * n].reshape(used.size, n)
+        if cols is not None:
+            blocks = [np.concatenate(blocks)[cols]]
         k = 0
         for x in blocks:
             x = x if used.size == x.shape[1] else x[:, used]
@@ -213,13 +220,25 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]]):
 
 
 def cubature_weights(reductor, forces: list[list[np.ndarray]], rtol: float,
-                     max_points: int | None = None, exclude: np.ndarray | None = None
-                     ) -> tuple[np.ndarray, dict]:
+                     max_points: int | None = None, exclude: np.ndarray | None = None,
+                     candidates: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
     """Cubature weights (n_elements, 4) for ``reductor``'s basis from the training point
     forces (:func:`point_forces` of each history); ``exclude`` (n_elements, 4) marks points
-    it may not use (an independent second rule). Returns ``(weights, info)``; ``info``:
-    ``points`` (the number selected), ``residual`` (relative training residual), ``rtol``."""
+    it may not use (an independent second rule); ``candidates`` (n_elements, 4) the only
+    points it may use (its Gram over those alone: a fit that starts from another fit's
+    points). Returns ``(weights, info)``; ``info``: ``points`` (the number selected),
+    ``residual`` (relative training residual), ``rtol``."""
     fom = reductor.fom
+    if candidates is not None:
+        allowed = np.concatenate([candidates[e, q] for _, _, e, q in all_points(fom)])
+        if exclude is not None:
+            allowed &= ~np.concatenate([exclude[e, q] for _, _, e, q in all_points(fom)])
+        keep = np.flatnonzero(allowed)
+        x, residual = np.zeros(allowed.size), 1.0  # no point at all: nothing integrated
+        if keep.size:
+            gram, rhs, bb = fit_system(fom, reductor.full_basis(), forces, keep)
+            x[keep], residual = greedy_nnls(gram, rhs, bb, rtol, max_points)
+        return _weights(reductor, x, residual, rtol)
     gram, rhs, bb = fit_system(fom, reductor.full_basis(), forces)
     if exclude is not None:
         banned = np.concatenate([exclude[e, q] for _, _, e, q in all_points(fom)])
@@ -229,9 +248,15 @@ def cubature_weights(reductor, forces: list[list[np.ndarray]], rtol: float,
                                         max_points)
     else:
         x, residual = greedy_nnls(gram, rhs, bb, rtol, max_points)
+    return _weights(reductor, x, residual, rtol)
+
+
+def _weights(reductor, x: np.ndarray, residual: float, rtol: float) -> tuple[np.ndarray, dict]:
+    """The cubature weights (n_elements, 4) of the NNLS solution ``x`` (over every point, in
+    :func:`all_points` order) and their ``info``."""
     weights = np.zeros_like(reductor.wdet)
     k = 0
-    for _, _, e, q in all_points(fom):
+    for _, _, e, q in all_points(reductor.fom):
         weights[e, q] = x[k:k + e.size] * reductor.wdet[e, q]
         k += e.size
     info = {"points": int(np.count_nonzero(weights)), "residual": residual, "rtol": rtol,

@@ -28,11 +28,13 @@ SINGULAR_REPORTED = (1, 5, 10, 20, 30, 40, 60)
 
 
 def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: bool = False,
-        cache: dict | None = None, indicator: bool = True):
+        cache: dict | None = None, indicator: bool = True, candidates: np.ndarray | None = None):
     """POD of the snapshots ``snaps`` and the empirical cubature: ``(reductor, meta)``.
     ``cache``: the training point forces of histories already seen (by name), reused.
     ``indicator=False`` leaves out the error indicator's second cubature (a model that is
-    only scored, as a cross-validation fold)."""
+    only scored, as a cross-validation fold). ``candidates`` (n_elements, 4): the points
+    Newton's cubature picks from first (another fit's: a cross-validation fold starts from
+    the full model's); where they cannot reach the tolerance, every point."""
     say = (lambda *_: None) if quiet else log.info
     free = ~fom.problem.constrained()
     extra = settings.indicator_modes
@@ -48,7 +50,12 @@ def fit(fom: MuscleModel, snaps: list[Snapshots], settings: RomSettings, quiet: 
     t0 = time.perf_counter()
     forces = training_forces(fom, snaps, settings.cubature_stride, cache)
     weights, info = cubature_weights(GalerkinReductor(fom, basis), forces,
-                                     settings.cubature_rtol)
+                                     settings.cubature_rtol, candidates=candidates)
+    if candidates is not None and info["residual"] > settings.cubature_rtol:
+        say(f"the {int(np.count_nonzero(candidates))} candidate points reach a training "
+            f"residual of {info['residual']:.2e} only: every point")
+        weights, info = cubature_weights(GalerkinReductor(fom, basis), forces,
+                                         settings.cubature_rtol)
     say(f"empirical cubature: {info['points']} of {weights.size} Gauss points "
         f"({info['elements']} elements), training residual {info['residual']:.2e} "
         f"({time.perf_counter() - t0:.0f} s)")

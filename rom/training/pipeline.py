@@ -96,7 +96,8 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) ->
     with phase("reduced model: timed against the FE"):
         speed = _speed(out, fom, model, names, file_id(path), first)
     with phase("cross-validation"):
-        cv_errors = _cross_validate(out, fom, snaps, settings, training) if cv else {}
+        cv_errors = (_cross_validate(out, fom, snaps, settings, training, model.reductor,
+                                     file_id(path)) if cv else {})
     held = [n for n in names if n not in training]
     return {"held_out_worst": _worst(errors, held), "cv_worst": _worst(cv_errors, names)
             if cv_errors else None, "speedup": speed.get("speedup"), "rom": str(path)}
@@ -203,27 +204,33 @@ def compile_seconds(model, name: str, first_s: float) -> float:
     return max(0.0, float(first_s - warm))
 
 
-def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str]
-                    ) -> dict:
+def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str],
+                    full, full_id: str) -> dict:
     """Leave-one-out over the Table-4 profiles with FE results: each predicted by a reduced
     model fitted, with the default settings, on all the other profiles and on the greedy's
     what-if histories (those of the training set that are not Table-4 profiles); the error
     model is not refitted. The folds share the training point forces (computed once per
     history), one compilation (bucket padding), and skip the indicator's cubature: a fold is
-    scored on its prediction alone."""
+    scored on its prediction alone. A fold's cubature picks from the points of the full
+    model ``full`` (Newton's and the indicator's; ``full_id``: its file's id), its own
+    weights fitted to its own training (every point where those cannot reach the
+    tolerance): its Gram over those points alone is a small part of one over every point."""
     names = list(snaps)
     greedy_dir = fe_folder(rom_folder(out, "greedy"))
     what_if = [n for n in training if n not in snaps]
     pool = {**snaps, **{n: load_snapshots(greedy_dir / n) for n in what_if}}
     errors, cache, sizes = {}, {}, None
+    candidates = full.weights > 0
+    if full.indicator is not None:
+        candidates = candidates | (full.indicator[1] > 0)
     with Progress(len(names), "cross-validation") as bar:
         for name in names:
             folder = rom_folder(out, "cv") / name
             rest = [n for n in names if n != name] + what_if
-            key = settings_key(fom, settings, rest)
+            key = settings_key(fom, settings, [*rest, f"candidates of {full_id}"])
             if not _up_to_date(folder, "settings_key", key):
                 reductor, meta = fit(fom, [pool[n] for n in rest], settings, quiet=True,
-                                     cache=cache, indicator=False)
+                                     cache=cache, indicator=False, candidates=candidates)
                 model = reductor.reduce(bucket=BUCKET, at_least=sizes)
                 sizes = point_sizes(model.op)  # the next fold shares its compilation if it fits
                 sol = _solve(model, name)

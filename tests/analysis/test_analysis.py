@@ -10,7 +10,7 @@ import pytest
 
 from analysis.figures.lines import line_figure
 from analysis.figures.pairs import pairs_figure, rs_matrix
-from analysis.figures.paper import fig1_model, fig2_fibre, fig3_force
+from analysis.figures.paper import all_figures, fig1_model, fig2_fibre, fig3_force
 from analysis.figures.style import save
 from analysis.findings.claims import (
     all_claims,
@@ -235,6 +235,13 @@ def test_figures_on_real_results(tiny_out, tmp_path):
     paths = save(fig3_force(res), tmp_path / "fig03")
     assert [p.name for p in paths] == ["fig03.png", "fig03.pdf"]
     assert all(p.stat().st_size > 1000 for p in paths)
+    # drawn in two processes (each loading the results itself), the same pictures
+    serial = all_figures(res, model, tmp_path / "one", numbers=(1, 2, 9))
+    parallel = all_figures(res, model, tmp_path / "two", source=out, jobs=2, numbers=(1, 2, 9))
+    assert [p.name for p in parallel] == [p.name for p in serial] == [
+        f"fig{n:02d}.{x}" for n in (1, 2, 9) for x in ("png", "pdf")]
+    assert all(a.read_bytes() == b.read_bytes()
+               for a, b in zip(serial, parallel, strict=True) if a.suffix == ".png")
 
 
 def test_rs_matrix_marks_undefined():

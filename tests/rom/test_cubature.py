@@ -246,6 +246,19 @@ def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cf
     np.testing.assert_allclose(np.triu(gram), np.triu(ref), atol=1e-6 * np.abs(ref).max())
     np.testing.assert_allclose(rhs, G.T @ t, atol=1e-6 * np.abs(G.T @ t).max())
     assert bb == pytest.approx(t @ t, rel=1e-6)
+    # over some columns alone: the sub-block, against the same target (every point's sum)
+    cols = np.flatnonzero(rng.random(gram.shape[0]) < 0.3)
+    sub, rsub, bsub = fit_system(fom, phi, forces, cols)
+    np.testing.assert_allclose(np.triu(sub), np.triu(ref[np.ix_(cols, cols)]),
+                               atol=1e-6 * np.abs(ref).max())
+    np.testing.assert_allclose(rsub, (G.T @ t)[cols], atol=1e-6 * np.abs(G.T @ t).max())
+    assert bsub == pytest.approx(bb, rel=1e-12)
+    # a fit that starts from another's points: its picks among them, to the same tolerance
+    wider = (w > 0) | (rng.random(w.shape) < 0.2)
+    w2, info2 = cubature_weights(red, forces, rtol=1e-4, candidates=wider)
+    assert info2["residual"] <= 1e-4 and np.all(wider[w2 > 0])
+    w3, info3 = cubature_weights(red, forces, rtol=1e-4, candidates=w > 0, exclude=w > 0)
+    assert info3["points"] == 0 and info3["residual"] == pytest.approx(1.0)
 
 
 def test_the_gram_factor_of_a_rank_deficient_gram():
