@@ -172,12 +172,42 @@ def _serial(tasks):
         yield task, run_one(*task)
 
 
+_POOL: dict = {}  # the warm pool: {"jobs": n, "pool": ProcessPoolExecutor}
+
+
+def worker_pool(jobs: int) -> ProcessPoolExecutor:
+    """The process pool of ``jobs`` workers, kept between sweeps: a worker keeps the model it
+    built (and its compiled FE) for the next sweep of the same configuration, so a greedy
+    iteration's FE runs do not each pay a new process's imports and compilation. A pool of
+    another size, or broken (a worker killed), is replaced. Spawned, not forked: JAX runs
+    threads that a fork would copy in an undefined state."""
+    pool = _POOL.get("pool")
+    if pool is not None and (_POOL["jobs"] != jobs or getattr(pool, "_broken", False)):
+        shutdown_pool()
+        pool = None
+    if pool is None:
+        pool = ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn"))
+        _POOL.update(jobs=jobs, pool=pool)
+    return pool
+
+
+def shutdown_pool() -> None:
+    """Stop the warm pool's workers (the next parallel sweep starts new ones)."""
+    pool = _POOL.pop("pool", None)
+    _POOL.pop("jobs", None)
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _parallel(tasks, jobs):
-    # spawn, not fork: JAX runs threads that a fork would copy in an undefined state
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, *task): task for task in tasks}
+    pool = worker_pool(jobs)
+    futures = {pool.submit(run_one, *task): task for task in tasks}
+    try:
         for fut in as_completed(futures):
             yield futures[fut], task_result(fut, futures[fut])
+    finally:  # interrupted: what has not started does not start
+        for fut in futures:
+            fut.cancel()
 
 
 def write_summary(out: Path) -> Path:

@@ -293,3 +293,32 @@ def test_a_sweep_killed_mid_run_resumes_to_the_same_files(cfg, tmp_path):
     for rel, p in a.items():
         assert _without_wall_times(p) == _without_wall_times(b[rel]), rel
     assert not [p for p in (out / "fe").rglob(".*")]
+
+
+def test_the_warm_pool_keeps_its_workers_between_sweeps():
+    """A second parallel sweep in the same process takes the same worker processes (which
+    keep the model they built and its compiled FE); a pool of another size, or one whose
+    worker was killed, is replaced."""
+    import os
+    import signal
+    from concurrent.futures.process import BrokenProcessPool
+
+    from fullfe.runs.sweep import shutdown_pool, worker_pool
+
+    shutdown_pool()
+    try:
+        pool = worker_pool(2)
+        first = {pool.submit(os.getpid).result() for _ in range(6)}
+        assert worker_pool(2) is pool and os.getpid() not in first
+        again = {worker_pool(2).submit(os.getpid).result() for _ in range(6)}
+        assert again <= set(pool._processes)
+        other = worker_pool(1)
+        assert other is not pool and worker_pool(1) is other
+        victim = other.submit(os.getpid).result()
+        os.kill(victim, signal.SIGKILL)
+        with pytest.raises(BrokenProcessPool):
+            other.submit(os.getpid).result()
+        fresh = worker_pool(1)
+        assert fresh is not other and fresh.submit(os.getpid).result() != victim
+    finally:
+        shutdown_pool()
