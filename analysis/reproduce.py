@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import time
 from collections.abc import Mapping
 from dataclasses import replace
@@ -29,10 +28,13 @@ from fullfe.base.io import read_json, write_csv
 from fullfe.base.layout import profile_folder, report_folder, rom_file, rom_folder
 from fullfe.muscle.model import build_model
 from fullfe.muscle.profiles import parse_profiles
-from fullfe.runs.sweep import run_sweep
+from fullfe.runs.sweep import default_jobs, run_sweep, shutdown_pool
 from rom.reduction.io import read_meta
 
 log = logging.getLogger(__name__)
+
+FIGURE_JOBS = 4
+"""The most processes the paper's figures are drawn in (each loads the results itself)."""
 
 
 def _rom_meta(path: Path) -> tuple[dict, int | None]:
@@ -97,7 +99,7 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
 
         with phase("report: the paper's figures"):
             paths = [p for p in all_figures(results, build_model(cfg), dest, source=out,
-                                            jobs=len(os.sched_getaffinity(0)))
+                                            jobs=min(FIGURE_JOBS, default_jobs()))
                      if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     with phase("report: the reduced model's tables, figures and trust"):
@@ -154,6 +156,7 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
         )
 
         summary = rom_stage(out, cfg, cv=cv, jobs=jobs)
+    shutdown_pool()  # the FE runs are done: the warm workers' models go
     html = report(out, cfg, figures=figures)
     claims = json.loads((report_folder(out) / "claims.json").read_text())
     total = time.perf_counter() - t0

@@ -175,14 +175,18 @@ def _serial(tasks):
 _POOL: dict = {}  # the warm pool: {"jobs": n, "pool": ProcessPoolExecutor}
 
 
-def worker_pool(jobs: int) -> ProcessPoolExecutor:
+def worker_pool(jobs: int, tasks: int | None = None) -> ProcessPoolExecutor:
     """The process pool of ``jobs`` workers, kept between sweeps: a worker keeps the model it
     built (and its compiled FE) for the next sweep of the same configuration, so a greedy
-    iteration's FE runs do not each pay a new process's imports and compilation. A pool of
-    another size, or broken (a worker killed), is replaced. Spawned, not forked: JAX runs
-    threads that a fork would copy in an undefined state."""
-    pool = _POOL.get("pool")
-    if pool is not None and (_POOL["jobs"] != jobs or getattr(pool, "_broken", False)):
+    iteration's FE runs do not each pay a new process's imports and compilation. A larger
+    pool serves ``tasks`` (their number) of at most ``jobs`` (no more than ``jobs`` run at
+    once); a pool too small, or broken (a worker killed), is replaced. Spawned, not forked:
+    JAX runs threads that a fork would copy in an undefined state. The pipelines stop it
+    once their FE runs are done (:func:`shutdown_pool`): its idle workers hold their
+    models."""
+    pool, size = _POOL.get("pool"), _POOL.get("jobs", 0)
+    fits = size == jobs or (size > jobs and tasks is not None and tasks <= jobs)
+    if pool is not None and (not fits or getattr(pool, "_broken", False)):
         shutdown_pool()
         pool = None
     if pool is None:
@@ -192,7 +196,8 @@ def worker_pool(jobs: int) -> ProcessPoolExecutor:
 
 
 def shutdown_pool() -> None:
-    """Stop the warm pool's workers (the next parallel sweep starts new ones)."""
+    """Stop the warm pool's workers once their running tasks end (the next parallel sweep
+    starts new ones)."""
     pool = _POOL.pop("pool", None)
     _POOL.pop("jobs", None)
     if pool is not None:
@@ -200,14 +205,16 @@ def shutdown_pool() -> None:
 
 
 def _parallel(tasks, jobs):
-    pool = worker_pool(jobs)
+    pool = worker_pool(jobs, len(tasks))
     futures = {pool.submit(run_one, *task): task for task in tasks}
+    finished = False
     try:
         for fut in as_completed(futures):
             yield futures[fut], task_result(fut, futures[fut])
-    finally:  # interrupted: what has not started does not start
-        for fut in futures:
-            fut.cancel()
+        finished = True
+    finally:
+        if not finished:  # interrupted: nothing more starts, and what runs ends first
+            shutdown_pool()
 
 
 def write_summary(out: Path) -> Path:

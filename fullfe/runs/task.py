@@ -4,15 +4,18 @@ or its failure, comes back."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from fullfe.base.config import config_hash
 from fullfe.muscle.lengths import LengthHistory
 from fullfe.muscle.profiles import Profile
 
 _MODEL: dict[str, Any] = {}
-"""The worker process's model, built once per configuration."""
+"""The worker process's model, built once per configuration (the whole of it: a worker of
+the warm pool, :func:`fullfe.runs.sweep.worker_pool`, serves later sweeps, whose ``[rom]``
+or ``[length]`` tables may differ while :func:`~fullfe.base.config.config_hash` does not)."""
 
 
 def _model(cfg):
@@ -20,7 +23,7 @@ def _model(cfg):
     from fullfe.muscle.model import build_model
 
     enable_compilation_cache()
-    key = config_hash(cfg)
+    key = hashlib.sha256(json.dumps(cfg, sort_keys=True, default=str).encode()).hexdigest()
     if key not in _MODEL:
         _MODEL.clear()
         _MODEL[key] = build_model(cfg)

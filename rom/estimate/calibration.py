@@ -51,6 +51,11 @@ RANGE = {"log_hyper": "hyper-reduction indicator (log10)",
          "log_basis": "basis indicator (log10)",
          "max_evaluations": "Newton evaluations in a step", "cutbacks": "step cut-backs"}
 """The solve's indicators that must lie within the calibration histories' range."""
+BOTH_SIDES = {"log_speed": "grip's largest speed (log10 cm/s)",
+              "excursion": "grip's largest excursion (cm)"}
+"""The length features that a model regressing on them must find within its calibration's
+range on both sides: its history regression would extrapolate a slower or smaller motion
+too (the training envelope bounds them from above only)."""
 ALPHA = 0.05
 """The bound's miss rate (coverage 1 - ALPHA)."""
 MIN_HISTORIES = max(len(fs) for fs in REGRESSIONS) + 3
@@ -127,6 +132,9 @@ class ErrorModel:
         """Calibrate on features ``X`` (n, len(FEATURES)) and true errors (n, len(GROUPS)),
         with the regressions ``regressions`` (each a tuple of feature names, all as long)."""
         X, errors = np.asarray(X, dtype=float), np.asarray(errors, dtype=float)
+        if X.ndim != 2 or X.shape[1] != len(FEATURES):
+            raise ValueError(f"calibration features must be (n, {len(FEATURES)}) in FEATURES "
+                             f"order, got shape {X.shape}")
         regressions = tuple(tuple(fs) for fs in regressions)
         if len({len(fs) for fs in regressions}) != 1 or not all(
                 f in FEATURES for fs in regressions for f in fs):
@@ -177,6 +185,14 @@ class ErrorModel:
             if x[FEATURES.index(f)] > top:
                 out.append(f"{what} {x[FEATURES.index(f)]:.3g} beyond the calibrated range "
                            f"(at most {top:.3g})")
+        used = {f for fs in self.regressions for f in fs}
+        for f, what in BOTH_SIDES.items():
+            if f in used:
+                col = self.X[:, self.features.index(f)]
+                v, low, top = x[FEATURES.index(f)], float(np.min(col)), float(np.max(col))
+                if not low <= v <= top:
+                    out.append(f"{what} {v:.3g} outside the calibrated range "
+                               f"[{low:.3g}, {top:.3g}]")
         return out
 
     def arrays(self) -> dict[str, np.ndarray]:

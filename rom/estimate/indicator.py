@@ -37,7 +37,7 @@ length features are :func:`length_features` of none)."""
 FLOOR = 1e-12  # below round-off: the logarithms' floor
 SPEED_FLOOR = 1e-3
 """cm/s: the grip speed below which a history counts as isometric (the floor of
-``log_speed``; a length history's is 0.05 cm/s or more)."""
+``log_speed``)."""
 
 
 def _log(x: float) -> float:

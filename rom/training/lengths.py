@@ -30,6 +30,7 @@ import logging
 from pathlib import Path
 
 from fullfe.base.layout import rom_folder
+from fullfe.runs.sweep import shutdown_pool
 from rom.reduction.io import load_reductor, read_meta, save_reductor
 from rom.reduction.settings import RomSettings
 from rom.training.greedy import (
@@ -143,6 +144,7 @@ def train_lengths(fom, out: Path, settings: RomSettings | None = None,
     runs = calibration_runs(fom, out, settings, reductor, state, jobs=jobs, pool=pool,
                             where=f"{FOLDER}/calibration", fill=LENGTH_FILL, alone=True)
     meta["calibration_runs"] = runs
+    shutdown_pool()  # its FE runs are done: the warm workers' models go
     calibrate(reductor, state, meta, LENGTH_REGRESSIONS, only=set(runs))
     save_reductor(path, reductor, settings_key=key, **meta)
     calibrated = meta.get("calibration", {}).get("histories", [])

@@ -26,6 +26,7 @@ from fullfe.base.progress import Progress
 from fullfe.muscle.history import History
 from fullfe.muscle.model import build_model
 from fullfe.muscle.profiles import PROFILE_NAMES
+from fullfe.runs.sweep import shutdown_pool
 from rom.estimate.errors import TARGETS, output_errors, summary
 from rom.reduced.model import require_converged
 from rom.reduction.io import load_reductor, read_meta, save_reductor
@@ -128,6 +129,7 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
     reductor, meta, state = greedy(fom, out, settings, [snaps[n] for n in settings.training],
                                    jobs=jobs)
     meta["calibration_runs"] = calibration_runs(fom, out, settings, reductor, state, jobs=jobs)
+    shutdown_pool()  # its FE runs are done: the warm workers' models go
     model = reductor.reduce()
     for name, snap in snaps.items():
         if name not in settings.training:

@@ -322,3 +322,17 @@ def test_the_warm_pool_keeps_its_workers_between_sweeps():
         assert fresh is not other and fresh.submit(os.getpid).result() != victim
     finally:
         shutdown_pool()
+
+
+def test_a_worker_builds_its_model_again_when_any_table_of_the_configuration_changes():
+    """A warm worker serves later sweeps: a configuration that differs only in tables the FE
+    results' hash leaves out (``[rom]``, ``[length]``) still gets a model of its own, so its
+    runs record, and check their length histories against, their own configuration."""
+    from fullfe.runs.task import _model
+
+    a = coarse_config(steps=STEPS)
+    b = coarse_config(steps=STEPS, rom={"modes": 7})
+    assert config_hash(a) == config_hash(b)
+    first = _model(a)
+    assert _model(a) is first
+    assert _model(b) is not first and _model(b).cfg["rom"]["modes"] == 7

@@ -139,10 +139,18 @@ def test_a_model_with_its_own_regressions_keeps_them_and_an_older_file_still_loa
     assert again.regressions == regs and again.predict(X[0]) == model.predict(X[0])
     assert all(np.issubdtype(a.dtype, np.number) for a in model.arrays().values())
     iso = ErrorModel.fit(X, E)
+    iso_free = iso.beyond  # the isometric regressions use no length feature: no such check
     old = dict(iso.arrays(), cal_X=X[:, :len(ISOMETRIC_FEATURES)])
     loaded = ErrorModel.from_arrays(old)
     assert loaded.features == ISOMETRIC_FEATURES and loaded.regressions == REGRESSIONS
     assert loaded.predict(X[1]) == iso.predict(X[1]) and loaded.beyond(X[1]) == iso.beyond(X[1])
+    # the length features it regresses on must lie in the calibrated range, both sides
+    x = X[0].copy()
+    x[FEATURES.index("log_speed")] = X[:, FEATURES.index("log_speed")].min() - 0.5
+    assert any("grip's largest speed" in w for w in model.beyond(x))
+    assert not any("grip" in w for w in iso_free(x))
+    with pytest.raises(ValueError, match="in FEATURES order"):
+        ErrorModel.fit(X[:, :10], E)
     with pytest.raises(ValueError, match="tuples of as many features"):
         ErrorModel.fit(X, E, (REGRESSIONS[0], ("log_rate", "nonsense", "falling")))
     with pytest.raises(ValueError, match="does not record"):
