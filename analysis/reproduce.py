@@ -77,9 +77,10 @@ def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
     return replace(rep, trust=trust_section(out, dest, figures))
 
 
-def report(out: Path, cfg: dict, figures: bool = True) -> Path:
+def report(out: Path, cfg: dict, figures: bool = True, jobs: int | None = None) -> Path:
     """Analyse ``out/fe`` (and ``out/rom`` when there is one: :func:`rom_report`) and write
-    ``out/report/``; returns the HTML path."""
+    ``out/report/``; returns the HTML path. ``jobs``: processes for the paper's figures (None:
+    the usable CPUs, at most :data:`FIGURE_JOBS`)."""
     out = Path(out)
     dest = report_folder(out)
     results = load_all(out, "fe")
@@ -99,7 +100,7 @@ def report(out: Path, cfg: dict, figures: bool = True) -> Path:
 
         with phase("report: the paper's figures"):
             paths = [p for p in all_figures(results, build_model(cfg), dest, source=out,
-                                            jobs=min(FIGURE_JOBS, default_jobs()))
+                                            jobs=min(FIGURE_JOBS, jobs or default_jobs()))
                      if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     with phase("report: the reduced model's tables, figures and trust"):
@@ -157,7 +158,7 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
 
         summary = rom_stage(out, cfg, cv=cv, jobs=jobs)
     shutdown_pool()  # the FE runs are done: the warm workers' models go
-    html = report(out, cfg, figures=figures)
+    html = report(out, cfg, figures=figures, jobs=jobs)
     claims = json.loads((report_folder(out) / "claims.json").read_text())
     total = time.perf_counter() - t0
     phases = clock.table(total)

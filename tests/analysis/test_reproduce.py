@@ -116,11 +116,14 @@ def _speed_tokens(*outs) -> re.Pattern:
 
 def _comparable(path, speed: re.Pattern | None = None):
     """A file's content for comparison, its run's timings taken out: JSON without its wall
-    times (``speed.json`` is timings only: its keys), CSV without wall-time columns, the
+    times (``speed.json`` is timings only: its keys; ``timings.csv`` only: its header, a
+    resumed run times other phases), CSV without wall-time columns, the
     report's text with the numbers of seconds and speed-ups masked (and the numbers of the
     runs' ``speed`` pattern), a PDF without its creation date; anything else as bytes."""
     if path.name == "speed.json":
         return sorted(json.loads(path.read_text()))
+    if path.name == "timings.csv":  # this run's phases and times: only its header compares
+        return path.read_text().splitlines()[0]
     if path.suffix == ".json":
         data = json.loads(path.read_text())
         return {k: v for k, v in data.items() if "wall" not in k} if isinstance(data, dict) \

@@ -90,8 +90,20 @@ def test_its_answers_carry_bounds_inside_the_envelope_and_none_beyond(lengths_mo
 
     fom, _, path = lengths_model
     model = load_reductor(path, fom).reduce()
-    env = read_meta(path)["envelope"]
-    inside = model.solve("NL10_A0.3", length=get_length("ramp:v=0.3,onset=0.5"))
+    meta = read_meta(path)
+    env = meta["envelope"]
+    # one of its calibration runs: inside the envelope and the calibrated range by
+    # construction (the grip's speed and excursion are range-checked on both sides)
+    from fullfe.muscle.profiles import get_profile
+    from fullfe.runs.run import run_name
+    from rom.training.lengths import candidate_contractions
+
+    T = float(fom.cfg["time"]["duration"])
+    cal = set(meta["calibration"]["histories"])
+    spec = next(c for c in candidate_contractions(ROM["greedy_candidates"])
+                if run_name(get_profile(split_contraction(c)[0], duration=T),
+                            get_length(split_contraction(c)[1], duration=T)) in cal)
+    inside = model.solve(*model.contraction(spec))
     assert inside.all_converged and inside.estimate is not None
     assert all(np.isfinite(v) for v in inside.estimate.upper.values())
     fast = 2.0 * env["dL_rate"]
@@ -101,7 +113,7 @@ def test_its_answers_carry_bounds_inside_the_envelope_and_none_beyond(lengths_mo
     assert all(np.isinf(v) for v in beyond.estimate.upper.values())
     # several contractions in one call, isometric ones among them as ΔL = 0 (one program;
     # that ΔL = 0 is the isometric solve bit for bit, test_galerkin holds)
-    many = model.solve_many(["NL10_A0.3+ramp:v=0.3,onset=0.5", "NL10_A0.3"])
+    many = model.solve_many([spec, "NL10_A0.3"])
     assert np.array_equal(many[0].history.force, inside.history.force)
     still = model.solve("NL10_A0.3", length=np.zeros(model.times.size))
     assert np.array_equal(many[1].history.force, still.history.force)
