@@ -19,7 +19,7 @@ from fullfe.muscle.model import MuscleModel
 from fullfe.muscle.profiles import Profile, get_profile, resolution_warning
 from rom.estimate.envelope import beyond
 from rom.estimate.errors import TARGETS, output_errors, summary
-from rom.reduced.model import ReducedModel, ReducedSolution
+from rom.reduced.model import ReducedModel, ReducedSolution, distrust
 from rom.reduction.io import load_reductor, read_meta
 
 log = logging.getLogger(__name__)
@@ -102,8 +102,7 @@ def query(fom: MuscleModel, spec: str, rom_file: Path, out: Path, plot: bool = F
     trusted = sol.all_converged and est is not None and est.trusted
     history, source, fe = sol.history, "rom", None
     if not trusted and fallback:
-        why = "; ".join(est.reasons) if est is not None and est.reasons else (
-            "it did not converge" if not sol.all_converged else "it has no error estimate")
+        why = distrust(sol)
         log.warning(f"the reduced answer is not trusted ({why}): running the FE instead")
         from rom.reduction.snapshots import fe_snapshots
 
@@ -148,13 +147,9 @@ def query_length(fom: MuscleModel, spec: str, length: str, out: Path, plot: bool
     if path.is_file():
         rom, _ = load_query_model(fom, path)
         sol = rom.solve(profile, length=moved)
-        est = sol.estimate
-        if sol.all_converged and est is not None and est.trusted:
-            why = None
-        else:
-            why = "the reduced answer is not trusted (" + ("; ".join(est.reasons) if est and
-                                                             est.reasons else "it did not "
-                                                             "converge") + ")"
+        why = distrust(sol)
+        if why is not None:
+            why = f"the reduced answer is not trusted ({why})"
     folder = Path(out) / "query" / run_name(profile, moved)
     if why is None or (sol is not None and not fallback):
         history, source = sol.history, "rom"

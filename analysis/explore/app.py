@@ -56,6 +56,7 @@ from analysis.explore.views import (
 from fullfe.base import layout
 from fullfe.runs.run import run_name
 from rom.estimate.errors import TARGETS, output_errors, summary
+from rom.reduced.model import distrust
 
 log = logging.getLogger(__name__)
 MAIN_OUTPUTS = ("error", "time_fig", "roi_fig", "table", "badge", "timing", "current",
@@ -110,7 +111,7 @@ def length_views(session: Session, profile, length, quantity: str, rois: Sequenc
     current = {"key": key, "name": name}
     t0 = time.perf_counter()
     entry = session.solve_length(profile, length)
-    why = None if entry is None else _untrusted(entry.solution)
+    why = None if entry is None else distrust(entry.solution)
     if entry is not None and why is None:
         out = history_views(entry, quantity, rois, pinned, fe)
         out["current"] = current
@@ -135,16 +136,6 @@ def length_views(session: Session, profile, length, quantity: str, rois: Sequenc
             "badge": fe_badge(length.name, answer.took_s, why),
             "timing": f"{name}: the FE's answer",
             "loop_fig": loop_figure(answer.length_columns, h, name)}
-
-
-def _untrusted(sol) -> str | None:
-    """Why a reduced answer is not trusted (None: it is)."""
-    est = sol.estimate
-    if sol.all_converged and est is not None and est.trusted:
-        return None
-    if not sol.all_converged:
-        return "the reduced model did not converge"
-    return "; ".join(est.reasons) if est is not None and est.reasons else "no error estimate"
 
 
 def history_views(entry: Entry, quantity: str, rois: Sequence[str], pinned: dict | None,

@@ -174,10 +174,8 @@ class Session:
                 t0 = time.perf_counter()
                 sol = entry.solution
                 red = (entry.model or self.rom).reductor
-                u = red.reconstruct(sol.q)
-                if entry.length is not None:  # the lifting: the grip moved by ΔL
-                    top = self.fom.problem.boundary_nodes("top")
-                    u[:, top, 1] = entry.length(sol.history.times)[:, None]
+                u = red.reconstruct(sol.q, None if entry.length is None else
+                                    entry.length(sol.history.times))
                 entry.fields = element_fields(self.fom, u, sol.history.activation,
                                               sol.history.times, MAP_QUANTITIES, "belly")
                 entry.u = u

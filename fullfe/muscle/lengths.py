@@ -209,6 +209,16 @@ def split_contraction(spec: str) -> tuple[str, str | None]:
     return act.strip(), (length.strip() if plus else None)
 
 
+def contraction_length(spec: str, times) -> np.ndarray | None:
+    """ΔL (cm) at ``times`` of a contraction spec ``'<activation>+<length>'``, its duration
+    that of ``times`` (None: isometric, no ``+``)."""
+    length = split_contraction(spec)[1]
+    if length is None:
+        return None
+    times = np.asarray(times, dtype=float)
+    return get_length(length, duration=float(times[-1] - times[0]))(times)
+
+
 def get_length(spec: str | None, duration: float = 1.0) -> LengthHistory:
     """The length history that ``spec`` names: ``None`` or ``'isometric'``, a family spec
     (``'ramp:v=-2'``, ``'ramphold:dL=0.5'``, ``'sine:amp=0.3,f=2'``) or the path of a

@@ -110,12 +110,10 @@ class ReducedModel:
         takes it) or of a contraction spec ``'<activation>+<length>'``
         (:func:`fullfe.muscle.lengths.split_contraction`)."""
         if isinstance(mu, str) and "+" in mu:
-            from fullfe.muscle.lengths import get_length, split_contraction
+            from fullfe.muscle.lengths import contraction_length, split_contraction
 
-            act, spec = split_contraction(mu)
-            T = float(self.times[-1] - self.times[0])
-            return activation_history(act, self.times), get_length(spec, duration=T)(
-                self.times)
+            return (activation_history(split_contraction(mu)[0], self.times),
+                    contraction_length(mu, self.times))
         return activation_history(mu, self.times), None
 
     def solve_exported(self, mu) -> ReducedSolution:
@@ -236,6 +234,16 @@ class ReducedModel:
         if outside:  # no calibration covers it: no bound there
             up = {g: float("inf") for g in up}
         return ErrorEstimate.judge(f, est, up, True, outside)
+
+
+def distrust(sol: ReducedSolution) -> str | None:
+    """Why the reduced answer ``sol`` is not trusted, in words (None: it is)."""
+    est = sol.estimate
+    if sol.all_converged and est is not None and est.trusted:
+        return None
+    if est is not None and est.reasons:
+        return "; ".join(est.reasons)
+    return "it did not converge" if not sol.all_converged else "it has no error estimate"
 
 
 def require_converged(sol: ReducedSolution, name: str) -> ReducedSolution:

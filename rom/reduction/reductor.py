@@ -71,11 +71,20 @@ class GalerkinReductor:
         """Gauss points with a positive weight (those Newton evaluates)."""
         return int(np.count_nonzero(self.weights))
 
-    def reconstruct(self, q: np.ndarray) -> np.ndarray:
-        """Nodal displacements (..., n_nodes, 2) of reduced coordinates ``q`` (..., r)."""
+    def lifting(self) -> np.ndarray:
+        """The lifting's shape (ndof,): the grip's u_y = 1, every other dof 0."""
+        e = np.zeros(self.free.size)
+        e[2 * self.problem.boundary_nodes("top") + 1] = 1.0
+        return e
+
+    def reconstruct(self, q: np.ndarray, dL=None) -> np.ndarray:
+        """Nodal displacements (..., n_nodes, 2) of reduced coordinates ``q`` (..., r), the
+        grip moved by ``dL`` (..., the lifting: u = Φq + ΔL·grip; None: isometric)."""
         q = np.asarray(q)
         u = np.zeros(q.shape[:-1] + (self.free.size,))
         u[..., self.free] = q @ self.basis.T
+        if dL is not None:
+            u += np.asarray(dL, dtype=float)[..., None] * self.lifting()
         return u.reshape(q.shape[:-1] + (-1, 2))
 
     def project(self, u: np.ndarray) -> np.ndarray:
@@ -99,9 +108,7 @@ class GalerkinReductor:
         G = point_operators(phi, self.dNdX[elements, local], self.dN_centre[elements])
         lift = None
         if self.lifted:  # the grip's u_y = 1: f's rows it moves (the lifting of Delta L)
-            grip = np.zeros(self.free.size)
-            grip[2 * self.problem.boundary_nodes("top") + 1] = 1.0
-            lift = jnp.asarray(force_rows(grip[dofs], self.dNdX[elements, local],
+            lift = jnp.asarray(force_rows(self.lifting()[dofs], self.dNdX[elements, local],
                                           self.dN_centre[elements]))
         return Points(jnp.asarray(G), jnp.asarray(weight, dtype=float), lift)
 

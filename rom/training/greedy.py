@@ -31,7 +31,7 @@ import numpy as np
 from fullfe.base.clock import phase
 from fullfe.base.layout import profile_folder, rom_folder
 from fullfe.base.progress import Progress
-from fullfe.muscle.lengths import get_length, split_contraction
+from fullfe.muscle.lengths import contraction_length, get_length, split_contraction
 from fullfe.muscle.profiles import get_profile
 from fullfe.runs.run import is_complete, run_name
 from fullfe.runs.sweep import run_sweep
@@ -267,7 +267,8 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     env = getattr(reductor, "envelope", {}) or {}
     usable = [s for s in pool if scores[s] > 0 and np.isfinite(scores[s])
               and not beyond(sols[s].history.activation, sols[s].history.times, env)
-              and not length_beyond(_length(s, sols[s].history.times), sols[s].history.times,
+              and not length_beyond(contraction_length(s, sols[s].history.times),
+                                    sols[s].history.times,
                                     env)]
     if not usable:
         return []
@@ -307,14 +308,6 @@ def _screen(reductor, pool: list[str], label: str, state: GreedyState
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))
     return sols, {spec: _score(sol, reductor.error_model) for spec, sol in sols.items()}
-
-
-def _length(spec: str, times: np.ndarray):
-    """ΔL at ``times`` of a contraction spec (None: isometric)."""
-    length = split_contraction(spec)[1]
-    if length is None:
-        return None
-    return get_length(length, duration=float(times[-1] - times[0]))(times)
 
 
 def fe_runs(fom, base: Path, picks: list[str], jobs: int | None, what: str) -> list:

@@ -182,7 +182,7 @@ def test_the_explorer_draws_its_answer_with_the_work_loop(lengths_model, monkeyp
     shutil.copy(path, main)  # any model file serves as the main one here
     session = Session.from_file(main)
     assert session.lengths is not None and session.lengths.reductor.lifted
-    monkeypatch.setattr(explore, "_untrusted", lambda sol: None)
+    monkeypatch.setattr(explore, "distrust", lambda sol: None)
     length = get_length("ramp:v=0.3,onset=0.5", session.duration)
     view = explore.length_views(session, get_profile("NL10_A0.3"), length, "p", ["D"], None)
     assert "the reduced model of length histories" in view["timing"]
