@@ -68,10 +68,16 @@ def cbar(u_e, dNdX, wdet):
     return jnp.stack([c11, c22, c12], axis=-1)
 
 
+def generalised(S):
+    """The generalised stress ``g`` (..., 3), conjugate to the in-plane ``(C11, C22, C12)``,
+    of Voigt PK2 ``S`` (..., 6)."""
+    return jnp.stack([0.5 * S[..., 0], 0.5 * S[..., 1], S[..., 3]], axis=-1)
+
+
 def point_stress(material, c3, state, dt, a):
     """Generalised stress ``g`` (3,) at in-plane ``c3``, plus (S, S_vol, new state)."""
     S, S_vol, new = material.stress(plane_strain_c(c3), state, dt, a)
-    return jnp.stack([0.5 * S[0], 0.5 * S[1], S[3]]), (S, S_vol, new)
+    return generalised(S), (S, S_vol, new)
 
 
 def point_tangent(material, c3, state, dt, a):

@@ -18,7 +18,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from fullfe.fem.element import _c_derivatives, _cofactor_grad, deformation_gradients
+from fullfe.fem.element import (
+    _c_derivatives,
+    _cofactor_grad,
+    deformation_gradients,
+    generalised,
+)
 from fullfe.materials.kinematics import det2, plane_strain_c
 
 
@@ -50,7 +55,7 @@ def point_frozen_stress(material, c3, frozen, a):
     """``g`` (3,) at in-plane ``c3`` within a step whose history terms are ``frozen``, plus
     ``(S, S_vol, parts)`` (``material.stress_frozen``)."""
     S, S_vol, parts = material.stress_frozen(plane_strain_c(c3), frozen, a)
-    return jnp.stack([0.5 * S[0], 0.5 * S[1], S[3]]), (S, S_vol, parts)
+    return generalised(S), (S, S_vol, parts)
 
 
 def point_residual(material, u_e, dNdX, wdet, sel, weight, frozen, a):

@@ -149,15 +149,27 @@ class Muscle(eqx.Module):
             jnp.sum(self.g * gain) * state.S_vol)
         return Frozen(alpha, h_dev, h_vol, state.lam, jnp.asarray(dt, dtype=alpha.dtype))
 
-    def stress_frozen(self, c, fz: Frozen, a):
-        """Total and volumetric PK2 at ``c`` within the step of ``fz``, and the parts that
-        :meth:`advance` needs (the hyperelastic stresses and the fibre stretch)."""
+    def parts(self, c):
+        """What the stress takes from ``c`` alone, whatever the history: the hyperelastic
+        stresses and the fibre stretch (the parts :meth:`advance` needs)."""
         S_dev_t, S_vol_t = self.split(c)
-        lam = self.fibre_stretch(c)
+        return S_dev_t, S_vol_t, self.fibre_stretch(c)
+
+    def stress_parts(self, parts, fz: Frozen, a):
+        """Total and volumetric PK2 from the :meth:`parts` of ``c`` within the step of
+        ``fz`` (a caller that has the parts of a whole history evaluates the rest after
+        them, :mod:`rom.reduced.observers`)."""
+        S_dev_t, S_vol_t, lam = parts
         rate = (lam - fz.lam) / (fz.dt + self.rate_lag)
         S_vol = fz.alpha * S_vol_t + fz.h_vol
         S = fz.alpha * S_dev_t + fz.h_dev + S_vol + fibre_pk2(lam, rate, a, self.fibre)
-        return S, S_vol, (S_dev_t, S_vol_t, lam)
+        return S, S_vol
+
+    def stress_frozen(self, c, fz: Frozen, a):
+        """Total and volumetric PK2 at ``c`` within the step of ``fz``, and the parts that
+        :meth:`advance` needs (the hyperelastic stresses and the fibre stretch)."""
+        parts = self.parts(c)
+        return (*self.stress_parts(parts, fz, a), parts)
 
     def advance(self, state, parts, dt):
         """The state at the end of the step (Eq. 13; the lagged stretch by implicit Euler)."""

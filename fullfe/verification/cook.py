@@ -60,7 +60,7 @@ from skfem import MeshQuad
 
 from fullfe import Problem, QuasiStatic, Support, Traction
 from fullfe.fem.assembly import InvertedElementError, _csr_pattern, element_dofs, quad_geometry
-from fullfe.fem.element import deformation_gradients
+from fullfe.fem.element import deformation_gradients, generalised
 from fullfe.fem.newton import NewtonOptions
 from fullfe.materials.kinematics import det2, plane_strain_c
 from fullfe.materials.laws import Tendon
@@ -122,7 +122,7 @@ def _c3(u, dNdX):
 
 def _g(material, c3, dt, a):
     S, _, _ = material.stress(plane_strain_c(c3), (), dt, a)  # stateless (hyperelastic) law
-    return jnp.stack([0.5 * S[0], 0.5 * S[1], S[3]])
+    return generalised(S)
 
 
 def q1_residual_tangent(material, u_e, dNdX, wdet, dt, a):

@@ -1,21 +1,22 @@
 r"""Where a reduced solve's time goes, measured (``pennate bench rom``).
 
-Each piece of a step is jitted alone and evaluated at a state of the solve (its reduced
-coordinates half way through, history-free internal states there: the cost of these pieces
-does not depend on the values), timed (best of ``repeat``) beside XLA's own count of its
+Each piece is jitted alone and evaluated at a state of the solve (its reduced coordinates
+half way through, history-free internal states there: the cost of these pieces does not
+depend on the values), timed (best of ``repeat``) beside XLA's own count of its
 floating-point operations and bytes accessed:
 
-- the reduced residual at the Newton points, with the parts that advance the states;
+- the reduced residual at the Newton points, with the parts that advance the states (per
+  Newton evaluation);
 - the same with the reduced tangent (the point tangents and their projection);
-- the error indicator's residual at its own points, with its states;
-- the outputs: the force and RoI points' stress updates.
+- the observers (:mod:`rom.reduced.observers`): the force, RoI and indicator points over
+  the whole history, once per solve, after its loop.
 
 With the solve's Newton evaluations, and of them those with a tangent, they give what the
-pieces cost in the solve; every attempted (sub)step updates the indicator and the outputs
-once. The rest of the solve's wall time is outside the pieces: the step loop, the predictor,
-the state updates, the control flow. And whatever the Newton variant, a step needs at least
-one residual: so ``steps`` times (residual + indicator + outputs) is a floor under one
-profile at this cubature, which no change of the Newton iteration can go below.
+pieces cost in the solve. The rest of the solve's wall time is outside the pieces: the step
+loop, the predictor, the state updates, the control flow, the outputs' post-processing. And
+whatever the Newton variant, a step needs at least one residual: so ``steps`` residuals and
+the observers are a floor under one profile at this cubature, which no change of the Newton
+iteration can go below.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 
 from rom.reduced import operator as opr
 from rom.reduced.model import activation_history
+from rom.reduced.observers import observe
 
 
 def best_wall(f, repeat: int) -> float:
@@ -57,37 +59,38 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
     and the solve's evaluations. Returns ``pieces`` (name -> ``points``, ``ms``, ``mflop``,
     ``mb``), ``steps`` (attempted (sub)steps, at least: the grid's plus one per halving),
     ``evaluations``, ``tangents`` (the evaluations with a tangent), ``pieces_ms`` (what the
-    pieces cost in this solve) and ``floor_ms`` (one residual per step, with the indicator
-    and the outputs)."""
+    pieces cost in this solve) and ``floor_ms`` (one residual per step, and the
+    observers)."""
     op = model.op
     a_hist = activation_history(profile, model.times)
     sol = model.solve(a_hist)
     k = model.times.size // 2
     q, a = jnp.asarray(sol.q[k]), float(a_hist[k])
     h = float(model.times[k] - model.times[k - 1])
-    newton_st, force_st, roi_st, ind_st = opr.all_init_states(op, q)
-    frozen = tuple(opr.freeze(m, s, h) for m, s in zip(op.materials, newton_st, strict=True))
+    frozen = tuple(opr.freeze(m, s, h) for m, s in
+                   zip(op.materials, opr.newton_states(op, q), strict=True))
+    times, acts = jnp.asarray(model.times), jnp.asarray(a_hist)
+    observed = sum(p.size for p in (*op.force, op.roi, *op.indicator))
     calls = {  # whole results: a piece returns all that the solve uses of it
-        "residual": (op.n_points, lambda x: opr.residual(op, x, frozen, a)),
+        "residual": (op.n_points, lambda x: opr.residual(op, x, frozen, a), q),
         "residual and tangent": (op.n_points,
-                                 lambda x: opr.residual_tangent(op, x, frozen, a)),
-        "indicator residual": (sum(p.size for p in op.indicator),
-                               lambda x: opr.indicator_residual(op, x, ind_st, h, a)),
-        "outputs (force and RoI points)": (
-            sum(p.size for p in op.force) + op.roi.size,
-            lambda x: opr.outputs(op, x, force_st, roi_st, h, a)),
+                                 lambda x: opr.residual_tangent(op, x, frozen, a), q),
+        OBSERVERS: (observed, lambda Q: observe(op, times, acts, Q), jnp.asarray(sol.q)),
     }
-    pieces = {name: {"points": int(n), **_cost(f, q, repeat)}
-              for name, (n, f) in calls.items()}
+    pieces = {name: {"points": int(n), **_cost(f, x, repeat)}
+              for name, (n, f, x) in calls.items()}
     ms = {name: p["ms"] for name, p in pieces.items()}
     steps = int(model.times.size + np.sum(sol.cutbacks))
     evaluations, tangents = int(np.sum(sol.iterations)), int(np.sum(sol.tangents))
-    once = ms["indicator residual"] + ms["outputs (force and RoI points)"]
     return {"profile": str(profile), "pieces": pieces, "steps": steps,
             "evaluations": evaluations, "tangents": tangents,
             "pieces_ms": tangents * ms["residual and tangent"]
-            + (evaluations - tangents) * ms["residual"] + steps * once,
-            "floor_ms": steps * (ms["residual"] + once)}
+            + (evaluations - tangents) * ms["residual"] + ms[OBSERVERS],
+            "floor_ms": steps * ms["residual"] + ms[OBSERVERS]}
+
+
+OBSERVERS = "observers (force, RoI, indicator), whole history"
+"""The cost table's row of :func:`rom.reduced.observers.observe` (once per solve)."""
 
 
 def print_costs(c: dict, fe_s: float, solve_s: float) -> None:
@@ -108,6 +111,6 @@ def print_costs(c: dict, fe_s: float, solve_s: float) -> None:
              f"({100 * outside / (1e3 * solve_s):.0f} %)" if outside >= 0 else
              f"the pieces, jitted alone, {c['pieces_ms']:.0f} ms: more than the whole solve, "
              f"so this run measures nothing outside them (a profile of the solve does)"))
-    print(f"floor at these points (one residual per step, the indicator, the outputs): "
+    print(f"floor at these points (one residual per step, and the observers once): "
           f"{c['floor_ms']:.0f} ms, at most {1e3 * fe_s / c['floor_ms']:.0f}x the FE's "
           f"{fe_s:.2f} s (target: >= 100x)", flush=True)

@@ -51,8 +51,8 @@ from scipy.optimize import least_squares
 
 from rom.estimate.indicator import vector
 from rom.inference.measurements import NOMINAL_NOISE, Measurements, kind, sigmas
-from rom.reduced.differentiable import OUTPUTS, roi_weights, series_jacobian
-from rom.reduced.model import ReducedModel, ReducedSolution
+from rom.reduced.differentiable import OUTPUTS, series_jacobian
+from rom.reduced.model import ReducedModel, ReducedSolution, roi_weights
 
 log = logging.getLogger(__name__)
 

@@ -27,12 +27,12 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from fullfe.fem.quasistatic import SLOW
 from fullfe.muscle.history import QUANTITIES, ROI_COLUMNS, ROI_NAMES, roi_column
 from fullfe.muscle.outputs import point_quantities
 from rom.reduced import operator as opr
+from rom.reduced.observers import observe
 
 
 def _newton_step(op, Q, frozen, a):
@@ -53,46 +53,31 @@ def replay(op, times, a, Q):
     """The force (nt,) and the RoI points' fields (F-bar, S, S_vol), each (nt, m, ...), of the
     reduced solution through activation values ``a`` (nt,) on ``times``, whose converged
     coordinates are ``Q`` (nt, r) (from the robust solve of the same ``a``): differentiable in
-    ``a`` (module docstring). The first instant is the solve's history-free start."""
-    rest = opr.all_init_states(op, jnp.zeros(op.n_modes))
-    q0 = _newton_step(op, Q[0], _frozen(op, rest[0], SLOW), a[0])
-    newton, force, roi, _ = opr.all_init_states(op, q0)
-    f0, force, roi, fields0 = opr.outputs(op, q0, force, roi, SLOW, a[0])
+    ``a`` (module docstring). The first instant is the solve's history-free start; the
+    outputs follow from the coordinates by the observers the solve uses
+    (:mod:`rom.reduced.observers`)."""
+    rest = opr.newton_states(op, jnp.zeros(op.n_modes))
+    q0 = _newton_step(op, Q[0], _frozen(op, rest, SLOW), a[0])
+    newton = opr.newton_states(op, q0)
 
-    def step(carry, x):
-        newton, force, roi = carry
+    def step(newton, x):
         Qn, an, h = x
         frozen = _frozen(op, newton, h)
         q = _newton_step(op, Qn, frozen, an)
         parts = opr.residual(op, q, frozen, an)[1]
-        newton = tuple(opr.advance(m, s, p, h) for m, s, p in
-                       zip(op.materials, newton, parts, strict=True))
-        f, force, roi, fields = opr.outputs(op, q, force, roi, h, an)
-        return (newton, force, roi), (f, fields)
+        return tuple(opr.advance(m, s, p, h) for m, s, p in
+                     zip(op.materials, newton, parts, strict=True)), q
 
-    _, (f, fields) = jax.lax.scan(step, (newton, force, roi),
-                                  (Q[1:], a[1:], jnp.diff(times)))
-    cat = lambda x0, xs: jnp.concatenate([x0[None], xs])  # noqa: E731
-    return cat(f0, f), jax.tree.map(cat, fields0, fields)
-
-
-def roi_weights(model) -> np.ndarray:
-    """(n_RoI, m): the RoI means (:class:`~fullfe.muscle.outputs.Sampler`) as weights on the reduced
-    model's RoI points (``model.roi_points``), RoIs in :data:`ROI_NAMES` order."""
-    e, q = model.roi_points
-    index = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(e, q, strict=True))}
-    W = np.zeros((len(ROI_NAMES), e.size))
-    for r, name in enumerate(ROI_NAMES):
-        re, rq, w = model.sampler.roi_index[name]
-        for a, b, wi in zip(re, rq, w, strict=True):
-            W[r, index[(int(a), int(b))]] += wi
-    return W
+    _, q = jax.lax.scan(step, newton, (Q[1:], a[1:], jnp.diff(times)))
+    out = observe(op, times, a, jnp.concatenate([q0[None], q]))
+    return out["force"], out["fields"]
 
 
 def series(fields, force, W, N, columns) -> jax.Array:
     """The requested output ``columns`` (``'force'`` or ``'<RoI>_<q>'``) as (nt, n_columns),
-    from :func:`replay`'s force and RoI fields, ``W`` the :func:`roi_weights` and ``N`` the
-    fibre direction, in JAX (differentiable)."""
+    from :func:`replay`'s force and RoI fields, ``W`` the
+    :func:`rom.reduced.model.roi_weights` and ``N`` the fibre direction, in JAX
+    (differentiable)."""
     qp = point_quantities(*fields, N, xp=jnp)  # (nt, m) each
     pick = {roi_column(r, q): (q, i) for i, r in enumerate(ROI_NAMES) for q in QUANTITIES}
     out = []

@@ -38,16 +38,15 @@ from fullfe.materials.laws import MuscleState
 from rom.reduced import newton
 from rom.reduced import operator as opr
 from rom.reduced.newton import Factors, NewtonControl
+from rom.reduced.observers import SUBSTEPS, observe
 
 
 class States(NamedTuple):
-    """Internal states at the evaluated points: Newton's per group, the force points' per
-    group, the RoI points', the indicator points' per group."""
+    """Internal states at the points the loop evaluates: Newton's, per group. (The force,
+    RoI and indicator points observe the solution without acting on it: they are evaluated
+    after the loop, :mod:`rom.reduced.observers`.)"""
 
     newton: tuple
-    force: tuple
-    roi: object
-    indicator: tuple = ()
 
 
 class Y(NamedTuple):
@@ -55,9 +54,6 @@ class Y(NamedTuple):
 
     states: States
     q: jax.Array  # (r,) reduced coordinates (the algebraic unknowns)
-    force: jax.Array  # () N
-    fields: tuple  # (F-bar, S, S_vol) at the RoI points
-    indicator: jax.Array  # (r + m,) the second cubature's residual (rom.estimate.indicator)
     iterations: jax.Array  # () Newton evaluations of the step
     tangents: jax.Array  # () of which with a tangent
     cutbacks: jax.Array  # () step halvings the step needed
@@ -68,8 +64,10 @@ class Carry(NamedTuple):
     """What a step carries to the next: the reduced coordinates now, the last two increments
     of the reduced coordinates, of the activation and of time (the predictor's data), the
     activation now, the last tangent's LU factors (Newton's chord keeps them), whether the
-    next step is the start, and the grip's ΔL now with its last two increments (zeros in an
-    isometric solve)."""
+    next step is the start, the grip's ΔL now with its last two increments (zeros in an
+    isometric solve), and the intermediate sub-steps of the cut-back steps so far: their end
+    coordinates and times (the first :data:`SUBSTEPS`; unused times are inf) and their
+    number."""
 
     q: jax.Array
     dq: jax.Array  # q_n - q_{n-1}
@@ -84,11 +82,23 @@ class Carry(NamedTuple):
     L: jax.Array  # () ΔL_n
     dL: jax.Array  # () ΔL_n - ΔL_{n-1}
     dL2: jax.Array  # ()
+    sub_q: jax.Array  # (SUBSTEPS, r)
+    sub_t: jax.Array  # (SUBSTEPS,)
+    sub_n: jax.Array  # () int
 
     def advanced(self, q, a, h, factors: Factors, L=None) -> Carry:
         L = self.L if L is None else L
-        return Carry(q, q - self.q, self.dq, a, a - self.a, self.da, h, self.dt, factors,
-                     jnp.zeros((), bool), L, L - self.L, self.dL)
+        return self._replace(q=q, dq=q - self.q, dq2=self.dq, a=a, da=a - self.a,
+                             da2=self.da, dt=h, dt2=self.dt, factors=factors,
+                             first=jnp.zeros((), bool), L=L, dL=L - self.L, dL2=self.dL)
+
+    def substep(self, q, t, on) -> Carry:
+        """With ``q`` at ``t`` kept as an intermediate sub-step where ``on``."""
+        k = jnp.minimum(self.sub_n, SUBSTEPS - 1)
+        keep = on & (self.sub_n < SUBSTEPS)
+        return self._replace(sub_q=jnp.where(keep, self.sub_q.at[k].set(q), self.sub_q),
+                             sub_t=jnp.where(keep, self.sub_t.at[k].set(t), self.sub_t),
+                             sub_n=self.sub_n + on.astype(self.sub_n.dtype))
 
 
 def predict(c: Carry, h, a, ctl: NewtonControl, x=None):
@@ -150,14 +160,10 @@ def _guess(op, s, h, hp, a, frozen, ctl, length):
     return q, fac, fresh, n, L1
 
 
-def accept(op, st: States, q, parts, h, a):
-    """States after an accepted (sub)step, and its outputs: ``(States, force, (fields,
-    indicator residual))``."""
-    new = tuple(opr.advance(m, s, p, h) for m, s, p in
-                zip(op.materials, st.newton, parts, strict=True))
-    force, fstates, rstates, fields = opr.outputs(op, q, st.force, st.roi, h, a)
-    ind, istates = opr.indicator_residual(op, q, st.indicator, h, a)
-    return States(new, fstates, rstates, istates), force, (fields, ind)
+def accept(op, st: States, parts, h) -> States:
+    """The Newton points' states after an accepted (sub)step."""
+    return States(tuple(opr.advance(m, s, p, h) for m, s, p in
+                        zip(op.materials, st.newton, parts, strict=True)))
 
 
 def _frozen(op, st: States, h):
@@ -169,8 +175,6 @@ class _Sub(NamedTuple):
     h: jax.Array
     carry: Carry
     states: States
-    force: jax.Array
-    fields: tuple
     evaluations: jax.Array
     tangents: jax.Array
     cuts: jax.Array
@@ -181,20 +185,21 @@ class _Sub(NamedTuple):
 def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
                 length=None):
     """From ``t0`` to ``t1`` with cut-back: on a failed Newton solve the (sub)step is halved,
-    up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, force, fields,
-    (evaluations, tangents), cutbacks, converged)``. Newton starts from the carried tangent
-    factors, except at the start and at a retry (a fresh tangent there).
+    up to ``ctl.max_cutbacks`` times in a row. Returns ``(Carry, States, (evaluations,
+    tangents), cutbacks, converged)``; the carry keeps the intermediate sub-steps' ends.
+    Newton starts from the carried tangent factors, except at the start and at a retry (a
+    fresh tangent there).
 
     From :func:`rest` (``c.first``) the step is the start, to the activation at ``t1``: its
     physical length is :data:`~fullfe.fem.quasistatic.SLOW` whatever ``t1 - t0``, and it is not
     cut back (a shorter start has no meaning). ``length``: the grip's ΔL(t) (None:
     isometric), which Newton and the outputs see through the lifting."""
-    zeros = opr.outputs_like(op, st.roi, c.q)
-    init = _Sub(t0, t1 - t0, c, st, *zeros, jnp.array(0), jnp.array(0), jnp.array(0),
+    init = _Sub(t0, t1 - t0, c, st, jnp.array(0), jnp.array(0), jnp.array(0),
                 jnp.array(False), jnp.array(False))
+    end = t1 - 1e-12 * (t1 - t0)
 
     def cond(s: _Sub):
-        return (s.t < t1 - 1e-12 * (t1 - t0)) & ~s.failed
+        return (s.t < end) & ~s.failed
 
     def body(s: _Sub):
         h = jnp.minimum(s.h, t1 - s.t)
@@ -208,22 +213,20 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         guess, fac0, fresh, n0, L1 = _guess(op, s, h, hp, a, frozen, ctl, length)
         q, fac, parts, n, nt, ok = newton.robust(op, guess, frozen, load, ctl, fac0, fresh)
         n, nt = n + n0, nt + n0
-        new_st, force, fields = accept(op, s.states, q, parts, hp, load)
-        nc = s.carry.advanced(q, a, hp, fac, L1)
+        new_st = accept(op, s.states, parts, hp)
+        nc = s.carry.advanced(q, a, hp, fac, L1).substep(q, s.t + h, ok & (s.t + h < end))
         pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
         # as the full model: a failure from the extrapolated guess is retried once from the
         # last state, then the step is halved (the start, from rest, is neither)
         halve = ~ok & (s.retry | first)
         cuts = jnp.where(halve, s.cuts + 1, s.cuts)
         return _Sub(jnp.where(ok, s.t + h, s.t), jnp.where(halve, 0.5 * h, s.h),
-                    pick(nc, s.carry), pick(new_st, s.states),
-                    jnp.where(ok, force, s.force), pick(fields, s.fields),
-                    s.evaluations + n, s.tangents + nt, cuts, ~ok & ~s.retry & ~first,
+                    pick(nc, s.carry), pick(new_st, s.states), s.evaluations + n,
+                    s.tangents + nt, cuts, ~ok & ~s.retry & ~first,
                     halve & ((cuts > ctl.max_cutbacks) | first))
 
     out = jax.lax.while_loop(cond, body, init)
-    return (out.carry, out.states, out.force, out.fields, (out.evaluations, out.tangents),
-            out.cuts, ~out.failed)
+    return out.carry, out.states, (out.evaluations, out.tangents), out.cuts, ~out.failed
 
 
 def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
@@ -235,8 +238,7 @@ def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
     load = a if length is None else (a, L1)
     q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h),
                                             load, ctl)
-    new_st, force, fields = accept(op, st, q, parts, h, load)
-    return (c.advanced(q, a, h, fac, L1), new_st, force, fields, (n, nt), jnp.array(0), ok)
+    return c.advanced(q, a, h, fac, L1), accept(op, st, parts, h), (n, nt), jnp.array(0), ok
 
 
 def rest(op, a0) -> tuple[Carry, States]:
@@ -245,8 +247,10 @@ def rest(op, a0) -> tuple[Carry, States]:
     q0 = jnp.zeros(op.n_modes, op.newton[0].G.dtype)
     zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
     carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
-                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool), zero, zero, zero)
-    return carry, States(*opr.all_init_states(op, q0))
+                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool), zero, zero, zero,
+                  jnp.zeros((SUBSTEPS, q0.size), q0.dtype),
+                  jnp.full(SUBSTEPS, jnp.inf, q0.dtype), jnp.array(0))
+    return carry, States(opr.newton_states(op, q0))
 
 
 def start(op, a0, ctl: NewtonControl):
@@ -264,11 +268,10 @@ def start(op, a0, ctl: NewtonControl):
     return robust_step(op, carry, st, t0, t1, lambda t: a0, ctl)
 
 
-def _y(st: States, c: Carry, force, out, n, cuts, ok) -> Y:
+def _y(st: States, c: Carry, n, cuts, ok) -> Y:
     """``n``: the step's (evaluations, tangents)."""
     f = lambda x: jnp.asarray(x, c.q.dtype)  # noqa: E731
-    fields, ind = out
-    return Y(st, c.q, force, fields, ind, f(n[0]), f(n[1]), f(cuts), f(ok))
+    return Y(st, c.q, f(n[0]), f(n[1]), f(cuts), f(ok))
 
 
 def rates(op, y: Y) -> Y:
@@ -290,15 +293,8 @@ def rates(op, y: Y) -> Y:
         lag = jnp.where(mat.rate_lag > 0, mat.rate_lag, jnp.inf)  # eps = 0: no ODE for l
         return zero._replace(H=-st.H / tau, L=-st.L / tau, lam=(lam - st.lam) / lag)
 
-    s = y.states
-    out = States(tuple(one(m, p, x) for m, p, x in zip(op.materials, op.newton, s.newton,
-                                                       strict=True)),
-                 tuple(one(m, p, x) for m, p, x in zip(op.materials, op.force, s.force,
-                                                       strict=True)),
-                 one(op.materials[op.roi_group], op.roi, s.roi),
-                 tuple(one(m, p, x) for m, p, x in zip(op.materials, op.indicator,
-                                                       s.indicator, strict=True))
-                 if op.indicator else ())
+    out = States(tuple(one(m, p, x) for m, p, x in zip(op.materials, op.newton,
+                                                       y.states.newton, strict=True)))
     return jax.tree.map(jnp.zeros_like, y)._replace(states=out)
 
 
@@ -325,10 +321,9 @@ class QuasiStaticSolver(diffrax.AbstractSolver):
         del terms, made_jump
         step = fixed_step if self.fixed else robust_step
         act, length = args if isinstance(args, tuple) else (args, None)
-        c, st, force, fields, n, cuts, ok = step(
-            self.op, solver_state, y0.states, t0, t1, act.evaluate, self.ctl,
-            None if length is None else length.evaluate)
-        y1 = _y(st, c, force, fields, n, cuts, ok)
+        c, st, n, cuts, ok = step(self.op, solver_state, y0.states, t0, t1, act.evaluate,
+                                  self.ctl, None if length is None else length.evaluate)
+        y1 = _y(st, c, n, cuts, ok)
         result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful,
                                        diffrax.RESULTS.nonlinear_divergence)
         return y1, None, dict(y0=y0, y1=y1), c, result
@@ -346,9 +341,13 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
                   length=None):
     """Reduced solution through ``times`` (nt,) under ``activation`` (nt,) values, by
     :func:`diffrax.diffeqsolve`. Returns a dict of per-time arrays: ``q`` (nt, r), ``force``,
-    ``fields`` (the RoI points' (F-bar, S, S_vol)), ``iterations`` (Newton evaluations),
-    ``tangents`` (of them with a tangent), ``cutbacks`` and
-    ``converged`` (False from a failed step on).
+    ``fields`` (the RoI points' (F-bar, S, S_vol)), ``indicator`` (the second cubature's
+    residual), ``iterations`` (Newton evaluations), ``tangents`` (of them with a tangent),
+    ``cutbacks`` and ``converged`` (False from a failed step on; the outputs inf there), and
+    ``substeps`` (), the intermediate sub-steps its cut-back steps made (and
+    ``substep_times``, the first :data:`SUBSTEPS` of them). The loop solves for
+    ``q`` at the Newton points; the force, the RoI fields and the indicator are evaluated
+    after it, for the whole history at once (:func:`observed`).
 
     The loop starts at :func:`rest`, one step before ``times[0]`` (not saved): its first step
     is the start (:func:`start`). ``fixed``: every step with a fixed number of Newton
@@ -363,19 +362,17 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
     k0 = FIXED_AFTER + 1 if fixed else 0  # robust steps before the loop (grid[k0] its start)
     ok, first = jnp.array(True), []
     for k in range(k0):
-        carry, st, force, out, n, cuts, ok_k = robust_step(op, carry, st, grid[k], grid[k + 1],
-                                                           interp.evaluate, ctl,
-                                                           None if moved is None else
-                                                           moved.evaluate)
+        carry, st, n, cuts, ok_k = robust_step(op, carry, st, grid[k], grid[k + 1],
+                                               interp.evaluate, ctl,
+                                               None if moved is None else moved.evaluate)
         ok = ok & ok_k
-        first.append(_saved(0, _y(st, carry, force, out, n, cuts, ok), None))
-    force, out = opr.outputs_like(op, st.roi, carry.q)
-    y0 = _y(st, carry, force, out, (0, 0), 0, ok)  # not saved: at rest, or first[-1] saved instead
+        first.append(_saved(0, _y(st, carry, n, cuts, ok), None))
+    y0 = _y(st, carry, (0, 0), 0, ok)  # not saved: at rest, or first[-1] saved instead
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, args: rates(op, y)), QuasiStaticSolver(op, carry, ctl, fixed),
         t0=grid[k0], t1=times[-1], dt0=None, y0=y0,
         args=interp if moved is None else (interp, moved),
-        saveat=diffrax.SaveAt(ts=grid[max(k0, 1):], fn=_saved),
+        saveat=diffrax.SaveAt(ts=grid[max(k0, 1):], fn=_saved, solver_state=True),
         stepsize_controller=diffrax.StepTo(ts=grid[k0:]),
         max_steps=grid.shape[0] - 1 - k0, adjoint=diffrax.ForwardMode(), throw=False)
     ys = sol.ys  # after a failed step diffrax stops: the rest is inf, so not converged
@@ -383,14 +380,36 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
         ys = jax.tree.map(lambda *a: jnp.concatenate([jnp.stack(a[:-1]), a[-1][1:]]),
                           *first, ys)
     ys["converged"] = jnp.cumprod(ys["converged"] == 1.0).astype(bool)
+    return observed(op, times, activation, length, ys, sol.solver_state)
+
+
+def observed(op, times, activation, length, ys: dict, c: Carry) -> dict:
+    """``ys`` with the force, the RoI fields and the indicator's residual at each time
+    (:func:`rom.reduced.observers.observe`), their points' history integrated through the
+    steps and the intermediate sub-steps the final carry ``c`` kept (placed in time order);
+    inf from a failed step on; and ``substeps``, how many intermediate sub-steps the solve
+    made, with ``substep_times`` (:data:`SUBSTEPS`,), those kept (inf: unused)."""
+    nt, kept = times.shape[0], c.sub_t.shape[0]
+    t_all = jnp.concatenate([times, c.sub_t])
+    order = jnp.argsort(t_all)  # a sub-step lies strictly inside a step: no ties
+    t = t_all[order]
+    spare = times[-1] + 1.0 + jnp.arange(nt + kept, dtype=t.dtype)  # unused slots: after all
+    t = jnp.where(jnp.isfinite(t), t, spare)
+    Q = jnp.concatenate([ys["q"], c.sub_q])[order]
+    dL = None if length is None else jnp.interp(t, times, length)
+    out = observe(op, t, jnp.interp(t, times, activation), Q, dL)
+    at_times = jnp.argsort(order)[:nt]  # where each time went
+    ok = ys["converged"]
+    failed = lambda x: jnp.where(ok.reshape((nt,) + (1,) * (x.ndim - 1)), x, jnp.inf)  # noqa
+    ys.update(jax.tree.map(lambda x: failed(x[at_times]), out))
+    ys["substeps"], ys["substep_times"] = c.sub_n, c.sub_t
     return ys
 
 
 def _saved(t, y: Y, args) -> dict:
     """What is saved at each output time: everything but the internal states."""
-    return {"q": y.q, "force": y.force, "fields": y.fields, "indicator": y.indicator,
-            "iterations": y.iterations, "tangents": y.tangents, "cutbacks": y.cutbacks,
-            "converged": y.converged}
+    return {"q": y.q, "iterations": y.iterations, "tangents": y.tangents,
+            "cutbacks": y.cutbacks, "converged": y.converged}
 
 
 solve = jax.jit(solve_history, static_argnames=("ctl", "fixed"))

@@ -12,13 +12,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fullfe.muscle.history import QUANTITIES, History, roi_column
+from fullfe.muscle.history import QUANTITIES, ROI_NAMES, History, roi_column
 from fullfe.muscle.outputs import point_quantities
 from fullfe.muscle.profiles import get_profile
 from rom.estimate.envelope import beyond, length_beyond
 from rom.estimate.indicator import features, vector
 from rom.estimate.trust import ErrorEstimate
 from rom.reduced.newton import NewtonControl
+from rom.reduced.observers import SUBSTEPS
 from rom.reduced.operator import CubatureOperator
 
 
@@ -69,6 +70,7 @@ class ReducedModel:
         self.roi_points = tuple(np.asarray(x) for x in roi_points)  # (belly element, point)
         self.N, self.control, self.reductor = np.asarray(N), control, reductor
         self._exported = False  # the exported solve, loaded on first use (solve_exported)
+        self._roi_weights = None  # (n_RoI, m), on first use (roi_outputs)
 
     @property
     def n_modes(self) -> int:
@@ -189,17 +191,15 @@ class ReducedModel:
 
     def roi_outputs(self, fields) -> dict[str, np.ndarray]:
         """The RoI columns from the RoI points' fields (F-bar, S, S_vol), each (nt, m, ...),
-        averaged by the full model's :class:`~fullfe.muscle.outputs.Sampler`."""
+        averaged as the full model's :class:`~fullfe.muscle.outputs.Sampler` averages them
+        (:func:`roi_weights`)."""
         Fb, S, S_vol = (np.asarray(x) for x in fields)
         with np.errstate(invalid="ignore"):  # the steps after a failed one are inf
             qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m) each
-        e, q = self.roi_points
-        full = {}
-        for k, v in qp.items():  # (nt, m) at the RoI points -> (nt, n_belly, 4)
-            full[k] = np.full((v.shape[0],) + self.sampler.wdet.shape, np.nan)
-            full[k][:, e, q] = v
-        means = self.sampler.rois(full)
-        return {roi_column(r, q): means[r][q] for r in means for q in QUANTITIES}
+            if self._roi_weights is None:
+                self._roi_weights = roi_weights(self)
+            return {roi_column(r, q): qp[q] @ self._roi_weights[i]
+                    for i, r in enumerate(ROI_NAMES) for q in QUANTITIES}
 
     def _finish(self, out: dict, a: np.ndarray, wall: float, dL=None) -> ReducedSolution:
         history = History(self.times, a, out["force"], self.roi_outputs(out["fields"]))
@@ -230,10 +230,34 @@ class ReducedModel:
             return ErrorEstimate(f, {}, {}, True, ("no calibrated error model",))
         x = vector(f)
         est, up = model.predict(x)
-        outside = beyond(a, self.times, env) + model.beyond(x)
+        outside = beyond(a, self.times, env) + model.beyond(x) + list(lost_substeps(out))
         if outside:  # no calibration covers it: no bound there
             up = {g: float("inf") for g in up}
         return ErrorEstimate.judge(f, est, up, True, outside)
+
+
+def roi_weights(model) -> np.ndarray:
+    """(n_RoI, m): the RoI means (:class:`~fullfe.muscle.outputs.Sampler`) as weights on the reduced
+    model's RoI points (``model.roi_points``), RoIs in :data:`ROI_NAMES` order."""
+    e, q = model.roi_points
+    index = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(e, q, strict=True))}
+    W = np.zeros((len(ROI_NAMES), e.size))
+    for r, name in enumerate(ROI_NAMES):
+        re, rq, w = model.sampler.roi_index[name]
+        for a, b, wi in zip(re, rq, w, strict=True):
+            W[r, index[(int(a), int(b))]] += wi
+    return W
+
+
+def lost_substeps(out: dict) -> tuple[str, ...]:
+    """Why a solve's indicator and outputs are not what its loop solved (a reason), when its
+    cut-back steps made more sub-steps than the observers keep
+    (:data:`rom.reduced.observers.SUBSTEPS`)."""
+    n = int(np.asarray(out.get("substeps", 0)))
+    if n <= SUBSTEPS:
+        return ()
+    return (f"its cut-back steps made {n} sub-steps, more than the {SUBSTEPS} its outputs "
+            f"and indicator integrate over",)
 
 
 def distrust(sol: ReducedSolution) -> str | None:

@@ -37,7 +37,7 @@ import numpy as np
 
 from fullfe.fem.point import point_frozen_stress
 from fullfe.materials.kinematics import plane_strain_c
-from rom.reduced.pointwise import IDENTITY, cbar, fbar, point_force, point_force_tangent
+from rom.reduced.pointwise import IDENTITY, cbar, point_force, point_force_tangent
 
 _P = (None, 0, 0, 0, None)  # vmap over points: material and activation shared
 
@@ -144,28 +144,9 @@ def init_states(material, pts: Points, q):
     return jax.vmap(material.init_state)(point_c(pts, q))
 
 
-def all_init_states(op: CubatureOperator, q) -> tuple:
-    """``(newton states per group, force states per group, RoI states, indicator states per
-    group)`` at ``q``."""
-    mats = op.materials
-    return (tuple(init_states(m, p, q) for m, p in zip(mats, op.newton, strict=True)),
-            tuple(init_states(m, p, q) for m, p in zip(mats, op.force, strict=True)),
-            init_states(mats[op.roi_group], op.roi, q),
-            tuple(init_states(m, p, q) for m, p in zip(mats, op.indicator, strict=True))
-            if op.indicator else ())
-
-
-def indicator_residual(op: CubatureOperator, q, states, dt, a):
-    """The second cubature's reduced residual in the enriched basis, (r + m,) (zeros (1,)
-    without an indicator), and the indicator points' new states."""
-    if not op.indicator:
-        return jnp.zeros(1, q.dtype), ()
-    R, new = 0.0, []
-    for mat, pts, st in zip(op.materials, op.indicator, states, strict=True):
-        d, ns, _, _ = _update(mat, pts, q, st, dt, a)  # a: the loads, as in _update
-        R = R + _project(pts, d)
-        new.append(ns)
-    return R * op.thickness, tuple(new)
+def newton_states(op: CubatureOperator, q) -> tuple:
+    """History-free internal states of the Newton points at ``q``, per group."""
+    return tuple(init_states(m, p, q) for m, p in zip(op.materials, op.newton, strict=True))
 
 
 def freeze(material, states, dt):
@@ -244,39 +225,3 @@ def parts_like(op: CubatureOperator, frozen, a) -> tuple:
     dtype = op.newton[0].G.dtype
     return tuple(_zeros(_point_shapes(m, fz, a, dtype)[2], p.size)
                  for m, p, fz in zip(op.materials, op.newton, frozen, strict=True))
-
-
-def outputs_like(op: CubatureOperator, roi_states, q):
-    """Zeros in the structure of a step's outputs: ``(force, ((F-bar, S, S_vol) at the RoI
-    points, indicator residual))`` (:func:`outputs`, :func:`indicator_residual`)."""
-    m = op.roi.size
-    mat = op.materials[op.roi_group]
-    S, S_vol, _ = _point_shapes(mat, freeze(mat, roi_states, 1.0), 0.0, q.dtype)
-    n_ind = op.indicator[0].G.shape[-1] if op.indicator else 1
-    fields = (jnp.zeros((m, 2, 2), q.dtype), _zeros(S, m), _zeros(S_vol, m))
-    return jnp.zeros((), q.dtype), (fields, jnp.zeros(n_ind, q.dtype))
-
-
-def _update(material, pts: Points, q, states, dt, a, f=None):
-    """One stress update at the points: (point forces d (P, 8), new states, S, S_vol)."""
-    a, dL = loads(a)
-    fz = freeze(material, states, dt)
-    f = point_f(pts, q, dL) if f is None else f
-    d, (S, S_vol, parts), _ = jax.vmap(point_force, in_axes=_P)(material, f, pts.weight, fz,
-                                                                 a)
-    return d, advance(material, states, parts, dt), S, S_vol
-
-
-def outputs(op: CubatureOperator, q, force_states, roi_states, dt, a):
-    """At an accepted ``q``: the force (N), the new force-point and RoI states, and the RoI
-    points' (F-bar (m, 2, 2), S, S_vol (m, 6))."""
-    force, new_force = 0.0, []
-    for mat, pts, h, st in zip(op.materials, op.force, op.force_rows, force_states,
-                               strict=True):
-        d, new, _, _ = _update(mat, pts, q, st, dt, a)
-        force = force - op.thickness * jnp.sum(h * d)
-        new_force.append(new)
-    mat, pts = op.materials[op.roi_group], op.roi
-    f = point_f(pts, q, loads(a)[1])
-    _, new_roi, S, S_vol = _update(mat, pts, q, roi_states, dt, a, f)
-    return force, tuple(new_force), new_roi, (jax.vmap(fbar)(f), S, S_vol)

@@ -25,6 +25,7 @@ except ImportError:
 
 from analysis.explore.app import build_app, serve_in_thread, warm
 from analysis.explore.session import Session
+from fullfe.muscle.lengths import get_length
 from tests.helpers import browser
 
 log = logging.getLogger(__name__)
@@ -48,14 +49,19 @@ def driver(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def url(driver, request):
+def session(request):
     path = os.environ.get("PENNATE_EXPLORE_ROM") or request.getfixturevalue("e2e")[0]
-    session = Session.from_file(path)
-    warm(session)
+    s = Session.from_file(path)
+    warm(s)
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def url(driver, session):
     server = serve_in_thread(build_app(session))
     yield f"http://127.0.0.1:{server.port}/"
     server.shutdown()
-    session.close()
 
 
 def _redraw_ms(driver, act) -> tuple[float, float]:
@@ -129,7 +135,7 @@ LOOP = ("var g = document.querySelector('#loop-graph .js-plotly-plot');"
         "if (!g || !g.data || !g.data.length) return null; return JSON.stringify(g.data[0].x);")
 
 
-def test_a_length_history_runs_the_fe_and_draws_its_work_loop(driver, url, tmp_path):
+def test_a_length_history_runs_the_fe_and_draws_its_work_loop(driver, url, session, tmp_path):
     """Typing a work loop in the Contraction box: the FE runs in the background, the badge
     says so, and the work loop (force against the complex's length) is drawn when it is done;
     a bad box is an inline message."""
@@ -152,5 +158,7 @@ def test_a_length_history_runs_the_fe_and_draws_its_work_loop(driver, url, tmp_p
     WebDriverWait(driver, 240).until(lambda d: d.execute_script(LOOP))
     assert "FE answer" in driver.find_element(By.ID, "badge").text and error.text == ""
     L = [float(x) for x in json.loads(driver.execute_script(LOOP))]
-    assert abs(max(L) - min(L) - 0.1) < 1e-6  # the work loop's 2 x 0.05 cm
+    t = session.rom.times  # the work loop's 2 x 0.05 cm, as the model's grid samples it
+    dL = get_length("sine:amp=0.05,f=2", duration=float(t[-1] - t[0]))(t)
+    assert abs(max(L) - min(L) - (dL.max() - dL.min())) < 1e-6 and dL.max() - dL.min() > 0.099
     driver.save_screenshot(str(tmp_path / "explore-work-loop.png"))

@@ -178,9 +178,10 @@ def test_a_history_without_activation_is_neither_run_nor_calibrated_on():
 def test_step_costs_time_and_count_each_piece_at_the_models_points(trained):
     """`rom.bench.costs` (the bench's table of where a step's time goes): each piece at the model's
     own point sets, XLA's count of the tangent's operations at least that of its projection
-    alone (2 x 8P x r^2 for P Newton points and r modes: counted here independently), and
-    the solve's evaluations at least one per step."""
-    from rom.bench.costs import step_costs
+    alone (2 x 8P x r^2 for P Newton points and r modes: counted here independently), the
+    observers' points those of the force, RoI and indicator sets, and the solve's evaluations
+    at least one per step."""
+    from rom.bench.costs import OBSERVERS, step_costs
 
     _, out = trained
     model = load_rom(rom_path(out))
@@ -188,9 +189,9 @@ def test_step_costs_time_and_count_each_piece_at_the_models_points(trained):
     p, op = c["pieces"], model.op
     P, r = op.n_points, model.n_modes
     assert p["residual"]["points"] == p["residual and tangent"]["points"] == P
-    assert p["indicator residual"]["points"] == sum(x.size for x in op.indicator) > 0
-    assert p["outputs (force and RoI points)"]["points"] == (
-        sum(x.size for x in op.force) + op.roi.size)
+    assert p[OBSERVERS]["points"] == (sum(x.size for x in op.indicator) + op.roi.size
+                                      + sum(x.size for x in op.force))
+    assert sum(x.size for x in op.indicator) > 0
     assert p["residual and tangent"]["mflop"] * 1e6 >= 2 * 8 * P * r * r
     assert p["residual and tangent"]["mflop"] > p["residual"]["mflop"] > 0
     assert all(np.isfinite(x["ms"]) and x["ms"] > 0 and x["mb"] > 0 for x in p.values())

@@ -52,13 +52,12 @@ def test_the_start_is_the_first_step_and_leaves_the_history_free_state(full_rank
     _, _, red = full_rank
     model = red.reduce()
     op, ctl, a0 = model.op, model.control, 0.02  # from rest: 0.05 is too far (as before)
-    c, st, force, _, (n, nt), cuts, ok = jax.jit(dyn.start, static_argnames="ctl")(op, a0,
-                                                                                   ctl)
+    c, st, (n, nt), cuts, ok = jax.jit(dyn.start, static_argnames="ctl")(op, a0, ctl)
     assert bool(ok) and int(cuts) == 0 and int(n) >= 2 and 1 <= int(nt) <= int(n)
     assert not bool(c.first) and float(jnp.linalg.norm(c.q)) > 0
     belly = [i for i, m in enumerate(op.materials) if isinstance(m, Muscle)]
     assert len(belly) == 1
-    free = opr.all_init_states(op, c.q)[0][belly[0]]  # at the belly's Newton points
+    free = opr.newton_states(op, c.q)[belly[0]]  # at the belly's Newton points
     got = st.newton[belly[0]]
     scale = float(jnp.max(jnp.abs(free.S_dev)))
     assert scale > 0
@@ -67,7 +66,6 @@ def test_the_start_is_the_first_step_and_leaves_the_history_free_state(full_rank
     assert float(jnp.max(jnp.abs(got.H))) < 1e-20 * scale
     sol = model.solve(np.full(model.times.shape, a0))  # the loop's first saved instant
     np.testing.assert_allclose(sol.q[0], c.q, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(sol.history.force[0], force, rtol=1e-12)
     assert sol.iterations[0] == n and sol.tangents[0] == nt
 
 
@@ -83,7 +81,7 @@ def test_the_chord_reuses_kept_factors_and_meets_the_same_test(full_rank):
     sol = model.solve(PROFILE)
     op, ctl, k = model.op, model.control, 5
     q = jnp.asarray(sol.q[k])
-    states = opr.all_init_states(op, q)[0]
+    states = opr.newton_states(op, q)
     frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, states, strict=True))
     a = float(sol.history.activation[k])
     step = jax.jit(robust, static_argnames="ctl")
@@ -117,10 +115,10 @@ def test_a_step_integrates_the_continuous_prony_form(full_rank):
     for k in range(3):  # build up a history
         c, st, *_ = step(op, c, st, 0.1 * k, 0.1 * (k + 1), ramp, ctl)
     h = 1e-3
-    c1, st1, f, fl, it, cuts, ok = step(op, c, st, 0.3, 0.3 + h, ramp, ctl)
+    c1, st1, it, cuts, ok = step(op, c, st, 0.3, 0.3 + h, ramp, ctl)
     assert bool(ok) and int(cuts) == 0
     zero = jnp.asarray(0.0)
-    y = [Y(s, q, f, fl, jnp.zeros(0), zero, zero, zero, jnp.asarray(1.0))
+    y = [Y(s, q, zero, zero, zero, jnp.asarray(1.0))
          for s, q in ((st, c.q), (st1, c1.q))]
     r0, r1 = (rates(op, yy).states.newton[0] for yy in y)
     z0, z1 = (s.newton[0].H - s.newton[0].S_dev[:, None, :] for s in (st, st1))

@@ -117,7 +117,7 @@ def test_a_single_precision_operator_evaluates_in_single_precision(full_rank):
 
     def at(op, dtype):  # jitted: eager op-by-op states over every point take seconds
         x = jnp.asarray(q, dtype)
-        states = jax.jit(opr.all_init_states)(op, x)[0]
+        states = jax.jit(opr.newton_states)(op, x)
         frozen = jax.jit(lambda s: tuple(opr.freeze(m, z, jnp.asarray(0.01, dtype))
                                          for m, z in zip(op.materials, s, strict=True)))(states)
         return x, frozen, jax.jit(opr.residual_tangent)(op, x, frozen, jnp.asarray(0.9, dtype))
@@ -157,7 +157,7 @@ def test_the_grip_derivative_of_the_reduced_residual_is_its_jvp(coarse_cfg):
     basis = np.linalg.qr(rng.standard_normal((n_free, 12)))[0]
     op = GalerkinReductor(fom, basis, lifted=True).reduce(rate_lag=0.0).op
     q = jnp.asarray(0.02 * rng.standard_normal(12))
-    states = jax.jit(opr.all_init_states)(op, q)[0]
+    states = jax.jit(opr.newton_states)(op, q)
     frozen = tuple(opr.freeze(m, z, jnp.asarray(0.01)) for m, z in
                    zip(op.materials, states, strict=True))
     a, L = jnp.asarray(0.6), jnp.asarray(0.03)

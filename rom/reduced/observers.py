@@ -1,0 +1,106 @@
+r"""What a reduced solve reports besides its coordinates, evaluated after the solve from them.
+
+Three point sets observe the solution without acting on it: the force points (the bottom
+support's elements), the RoI points, and the error indicator's second cubature
+(:mod:`rom.reduced.operator`). Their stresses depend on the reduced coordinates :math:`q_n`
+and on their own internal states, which depend on the :math:`q` of the earlier steps alone;
+nothing of theirs enters Newton. So the solve's loop carries the Newton points only, and
+once it has every :math:`q_n` these sets are evaluated for the whole history at once:
+
+1. :math:`f_{n,p} = f_0 + G_p q_n` for all steps in one matrix product;
+2. at every step and point, what the law takes from :math:`\bar C` alone (the hyperelastic
+   stresses and the fibre stretch, ``material.parts``), vectorised over both;
+3. the internal states through the steps by the law's own update (``freeze``, ``advance``:
+   a ``lax.scan`` of elementwise work), from the rest state and the solve's start (the
+   infinitely slow first step, :data:`~fullfe.fem.quasistatic.SLOW`);
+4. the stresses from those parts and states (``material.stress_parts``), the point forces,
+   and the force, the RoI fields and the indicator's residual (one matrix product).
+
+Each step's values are those the loop would compute, to round-off, but for a step that the
+loop cut back: its sub-steps' coordinates are not kept, so these sets integrate their
+history over the whole step, as the full model does on its grid (the Newton points, and so
+:math:`q`, integrate over the sub-steps; rom/ROM.md says what that moves).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from fullfe.fem.element import generalised
+from fullfe.fem.quasistatic import SLOW
+from fullfe.materials.kinematics import plane_strain_c
+from rom.reduced import operator as opr
+from rom.reduced.pointwise import IDENTITY, cbar, fbar
+
+SUBSTEPS = 16
+"""The intermediate sub-steps of cut-back steps whose coordinates a solve keeps, for these
+sets to integrate their history over them (:func:`rom.reduced.dynamics.observed`); a solve
+that makes more is not trusted (:meth:`rom.reduced.model.ReducedModel.estimate`). On the
+main model, 4 of 192 validation, candidate and random histories cut back, with 1 to 4
+halvings and 4 sub-steps each."""
+
+_TWICE = lambda f: jax.vmap(jax.vmap(f))  # noqa: E731  over steps, then points
+
+
+def point_f_history(pts: opr.Points, Q, dL=None):
+    """``f`` (nt, P, 8) at the points at every step's coordinates ``Q`` (nt, r) (an indicator
+    set's extra modes at zero), the grip moved by ``dL`` (nt,) (None: isometric)."""
+    P, _, R = pts.G.shape
+    r = Q.shape[1]
+    G = pts.G[..., :r].reshape(P * 8, r) if r < R else pts.G.reshape(P * 8, r)
+    f = (Q @ G.T).reshape(Q.shape[0], P, 8) + jnp.asarray(IDENTITY, Q.dtype)
+    if dL is None:
+        return f
+    if pts.lift is None:
+        raise ValueError("this reduced model has no lifting of the grip: it was built for "
+                         "isometric contractions")
+    return f + dL[:, None, None] * pts.lift[None]
+
+
+def point_history(material, pts: opr.Points, Q, a, h, dL=None):
+    """At every step ``n`` and point ``p``: the point forces ``d`` (nt, P, 8) (cubature
+    weights folded in), the total and volumetric PK2 ``S``, ``S_vol`` (nt, P, 6) and ``f``
+    (nt, P, 8), of the coordinates ``Q`` (nt, r) under the activation ``a`` (nt,) through
+    steps of length ``h`` (nt,) (the first from the rest state: the start)."""
+    f = point_f_history(pts, Q, dL)
+    c, pull = jax.vjp(_TWICE(cbar), f)
+    C = _TWICE(plane_strain_c)(c)
+    rest = opr.init_states(material, pts, jnp.zeros(pts.G.shape[-1], Q.dtype))
+    if not jax.tree.leaves(rest):  # no internal state: the stress of c and a alone
+        S, S_vol, _ = jax.vmap(lambda Cn, an: jax.vmap(
+            lambda x: material.stress_frozen(x, (), an))(Cn))(C, a)
+    else:
+        parts = _TWICE(material.parts)(C)
+
+        def step(states, x):
+            p, hn = x
+            return opr.advance(material, states, p, hn), opr.freeze(material, states, hn)
+
+        _, frozen = jax.lax.scan(step, rest, (parts, h))
+        S, S_vol = jax.vmap(lambda p, fz, an: jax.vmap(
+            lambda pp, zz: material.stress_parts(pp, zz, an))(p, fz))(parts, frozen, a)
+    d = pull(pts.weight[None, :, None] * generalised(S))[0]
+    return d, S, S_vol, f
+
+
+def observe(op: opr.CubatureOperator, times, activation, Q, dL=None) -> dict:
+    """The force (nt,), the RoI points' fields ``(F-bar (nt, m, 2, 2), S, S_vol (nt, m, 6))``
+    and the indicator's residual (nt, r + m) (zeros (nt, 1) without an indicator) of the
+    solution ``Q`` (nt, r) on ``times`` under ``activation`` (nt,) and the grip's ``dL``
+    (nt,; None: isometric)."""
+    h = jnp.concatenate([jnp.asarray([SLOW], Q.dtype), jnp.diff(times)])
+    force = jnp.zeros(Q.shape[0], Q.dtype)
+    for mat, pts, rows in zip(op.materials, op.force, op.force_rows, strict=True):
+        d = point_history(mat, pts, Q, activation, h, dL)[0]
+        force = force - op.thickness * jnp.einsum("npi,pi->n", d, rows)
+    _, S, S_vol, f = point_history(op.materials[op.roi_group], op.roi, Q, activation, h, dL)
+    fields = (_TWICE(fbar)(f), S, S_vol)
+    if not op.indicator:
+        return {"force": force, "fields": fields, "indicator": jnp.zeros((Q.shape[0], 1),
+                                                                         Q.dtype)}
+    R = 0.0
+    for mat, pts in zip(op.materials, op.indicator, strict=True):
+        d = point_history(mat, pts, Q, activation, h, dL)[0]
+        R = R + d.reshape(Q.shape[0], -1) @ pts.G.reshape(-1, pts.G.shape[-1])
+    return {"force": force, "fields": fields, "indicator": R * op.thickness}
