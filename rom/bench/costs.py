@@ -9,7 +9,8 @@ floating-point operations and bytes accessed:
   Newton evaluation);
 - the same with the reduced tangent (the point tangents and their projection);
 - the observers (:mod:`rom.reduced.observers`): the force, RoI and indicator points over
-  the whole history, once per solve, after its loop.
+  the whole history, once per solve, after its loop (the grid's rows and the
+  :data:`~rom.reduced.observers.SUBSTEPS` sub-step slots, as a solve evaluates them).
 
 With the solve's Newton evaluations, and of them those with a tangent, they give what the
 pieces cost in the solve. The rest of the solve's wall time is outside the pieces: the step
@@ -29,7 +30,7 @@ import numpy as np
 
 from rom.reduced import operator as opr
 from rom.reduced.model import activation_history
-from rom.reduced.observers import observe
+from rom.reduced.observers import SUBSTEPS, observe
 
 
 def best_wall(f, repeat: int) -> float:
@@ -69,13 +70,17 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
     h = float(model.times[k] - model.times[k - 1])
     frozen = tuple(opr.freeze(m, s, h) for m, s in
                    zip(op.materials, opr.newton_states(op, q), strict=True))
-    times, acts = jnp.asarray(model.times), jnp.asarray(a_hist)
+    # the observers' rows as a solve evaluates them: the grid's and SUBSTEPS sub-step slots
+    spare = model.times[-1] + 1.0 + np.arange(SUBSTEPS)
+    times = jnp.asarray(np.concatenate([model.times, spare]))
+    acts = jnp.asarray(np.concatenate([a_hist, np.full(SUBSTEPS, a_hist[-1])]))
+    Qs = jnp.asarray(np.concatenate([sol.q, np.repeat(sol.q[-1:], SUBSTEPS, axis=0)]))
     observed = sum(p.size for p in (*op.force, op.roi, *op.indicator))
     calls = {  # whole results: a piece returns all that the solve uses of it
         "residual": (op.n_points, lambda x: opr.residual(op, x, frozen, a), q),
         "residual and tangent": (op.n_points,
                                  lambda x: opr.residual_tangent(op, x, frozen, a), q),
-        OBSERVERS: (observed, lambda Q: observe(op, times, acts, Q), jnp.asarray(sol.q)),
+        OBSERVERS: (observed, lambda Q: observe(op, times, acts, Q), Qs),
     }
     pieces = {name: {"points": int(n), **_cost(f, x, repeat)}
               for name, (n, f, x) in calls.items()}
@@ -89,7 +94,7 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
             "floor_ms": steps * ms["residual"] + ms[OBSERVERS]}
 
 
-OBSERVERS = "observers (force, RoI, indicator), whole history"
+OBSERVERS = "observers (force, RoI, indicator), whole history"  # and the sub-step slots
 """The cost table's row of :func:`rom.reduced.observers.observe` (once per solve)."""
 
 

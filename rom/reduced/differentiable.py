@@ -14,9 +14,11 @@ function of the activation and of the step's frozen history, so
 :math:`Q_n` of the robust solve, held constant: :math:`q_n = Q_n - K_n^{-1}R(Q_n;\dots)` with
 :math:`K_n` (the consistent tangent at :math:`Q_n`) also constant. Its value is :math:`Q_n`
 (plus a correction within Newton's tolerance) and its derivative is
-:math:`-K_n^{-1}\,\partial R` at the root: the implicit derivative. The internal states, the
-force and the RoI fields then follow from :math:`q_n` by the same code as the solve
-(:mod:`rom.reduced.operator`), so their derivatives chain through the steps (``lax.scan``).
+:math:`-K_n^{-1}\,\partial R` at the root: the implicit derivative. The Newton points'
+states follow from :math:`q_n` through the steps (``lax.scan``), and the force and the RoI
+fields from all the :math:`q_n` by the observers the solve uses
+(:mod:`rom.reduced.observers`), so their derivatives chain through the steps. (The replay
+runs on the output grid: at a step the solve cut back, it integrates over the whole step.)
 
 The force inference (:mod:`rom.inference.force`) takes the Jacobian over its few activation
 coefficients by forward mode (``jax.jacfwd``: one pass per coefficient, all vectorised);

@@ -193,7 +193,7 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
     From :func:`rest` (``c.first``) the step is the start, to the activation at ``t1``: its
     physical length is :data:`~fullfe.fem.quasistatic.SLOW` whatever ``t1 - t0``, and it is not
     cut back (a shorter start has no meaning). ``length``: the grip's ΔL(t) (None:
-    isometric), which Newton and the outputs see through the lifting."""
+    isometric), which Newton sees through the lifting."""
     init = _Sub(t0, t1 - t0, c, st, jnp.array(0), jnp.array(0), jnp.array(0),
                 jnp.array(False), jnp.array(False))
     end = t1 - 1e-12 * (t1 - t0)
@@ -396,8 +396,11 @@ def observed(op, times, activation, length, ys: dict, c: Carry) -> dict:
     spare = times[-1] + 1.0 + jnp.arange(nt + kept, dtype=t.dtype)  # unused slots: after all
     t = jnp.where(jnp.isfinite(t), t, spare)
     Q = jnp.concatenate([ys["q"], c.sub_q])[order]
-    dL = None if length is None else jnp.interp(t, times, length)
-    out = observe(op, t, jnp.interp(t, times, activation), Q, dL)
+
+    def at(x):  # the samples at the times, linear between them at the sub-steps (as the loop)
+        return jnp.concatenate([x, jnp.interp(c.sub_t, times, x)])[order]
+
+    out = observe(op, t, at(activation), Q, None if length is None else at(length))
     at_times = jnp.argsort(order)[:nt]  # where each time went
     ok = ys["converged"]
     failed = lambda x: jnp.where(ok.reshape((nt,) + (1,) * (x.ndim - 1)), x, jnp.inf)  # noqa

@@ -198,8 +198,13 @@ class ReducedModel:
             qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m) each
             if self._roi_weights is None:
                 self._roi_weights = roi_weights(self)
-            return {roi_column(r, q): qp[q] @ self._roi_weights[i]
-                    for i, r in enumerate(ROI_NAMES) for q in QUANTITIES}
+            W, out = self._roi_weights, {}
+            for q in QUANTITIES:
+                v = qp[q]
+                bad = ~np.all(np.isfinite(v), axis=1)  # from a failed step on: inf, as v
+                means = np.where(bad[:, None], np.inf, np.where(bad[:, None], 0.0, v) @ W.T)
+                out.update({roi_column(r, q): means[:, i] for i, r in enumerate(ROI_NAMES)})
+            return out
 
     def _finish(self, out: dict, a: np.ndarray, wall: float, dL=None) -> ReducedSolution:
         history = History(self.times, a, out["force"], self.roi_outputs(out["fields"]))

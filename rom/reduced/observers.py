@@ -16,10 +16,11 @@ once it has every :math:`q_n` these sets are evaluated for the whole history at 
 4. the stresses from those parts and states (``material.stress_parts``), the point forces,
    and the force, the RoI fields and the indicator's residual (one matrix product).
 
-Each step's values are those the loop would compute, to round-off, but for a step that the
-loop cut back: its sub-steps' coordinates are not kept, so these sets integrate their
-history over the whole step, as the full model does on its grid (the Newton points, and so
-:math:`q`, integrate over the sub-steps; rom/ROM.md says what that moves).
+Each step's values are those a step-by-step evaluation in the loop gives, to round-off. A
+step that the loop cut back is integrated over its sub-steps, as the loop integrated the
+Newton points: the loop keeps the first :data:`SUBSTEPS` intermediate sub-steps' coordinates
+and times, and :func:`rom.reduced.dynamics.observed` places them in time order among the
+steps before calling :func:`observe`.
 """
 
 from __future__ import annotations
@@ -37,8 +38,10 @@ SUBSTEPS = 16
 """The intermediate sub-steps of cut-back steps whose coordinates a solve keeps, for these
 sets to integrate their history over them (:func:`rom.reduced.dynamics.observed`); a solve
 that makes more is not trusted (:meth:`rom.reduced.model.ReducedModel.estimate`). On the
-main model, 4 of 192 validation, candidate and random histories cut back, with 1 to 4
-halvings and 4 sub-steps each."""
+main model, 4 of 192 validation, candidate and random histories cut back (1 to 4 halvings
+in all); the two with the most, `pulses:A0=0.5,n=3` and `sine:A0=0.6,f=12`, made 4
+intermediate sub-steps each. A step halved k times in a row makes at least 2^k - 1 (the
+sub-step does not grow back within the step): five halvings of one step exceed the cap."""
 
 _TWICE = lambda f: jax.vmap(jax.vmap(f))  # noqa: E731  over steps, then points
 

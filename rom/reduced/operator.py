@@ -19,7 +19,8 @@ it against the full model's assembly.
 The outputs come from real points (``fullfe/MODEL.md``, the reduced model's notes): the force
 from the points of the bottom-support elements (every point, exact weights: :math:`-t\sum_p
 h_p\cdot d_p`, :math:`h_p = D_p m_p` of the mask :math:`m_p` of the support's y dofs), the RoI
-quantities from the RoI Gauss points, whose internal states are tracked too.
+quantities from the RoI Gauss points, with internal states of their own: both evaluated
+after the solve, with the error indicator's points (:mod:`rom.reduced.observers`).
 
 Within a step the history terms of every point are frozen (``material.freeze``): Newton
 evaluates ``stress_frozen`` only, and the accepted evaluation's parts give the new states

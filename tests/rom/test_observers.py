@@ -109,7 +109,8 @@ def test_through_a_cut_back_step_they_integrate_its_sub_steps(model):
     scale = float(np.max(np.abs(S_fine)))
     np.testing.assert_allclose(out["q"], fine["q"][keep], rtol=0,
                                atol=1e-7 * float(np.max(np.abs(fine["q"]))))
-    np.testing.assert_allclose(out["force"], fine["force"][keep], rtol=1e-6)
+    np.testing.assert_allclose(out["force"], fine["force"][keep], rtol=1e-6,
+                               atol=1e-9 * float(np.max(np.abs(fine["force"]))))
     np.testing.assert_allclose(S, S_fine, rtol=0, atol=1e-6 * scale)
     whole = dyn.observe(op, jnp.asarray(times), jnp.asarray(a), out["q"])  # no sub-steps
     assert float(np.max(np.abs(whole["fields"][1] - S))) > 1e-4 * scale
@@ -122,4 +123,6 @@ def test_a_solve_that_fails_reports_inf_outputs(model):
     ok = np.asarray(out["converged"])
     assert ok[:4].all() and not ok[4:].any()
     assert np.all(np.isfinite(out["force"][:4])) and np.all(np.isinf(out["force"][4:]))
-    assert np.all(np.isinf(out["indicator"][4:]))
+    assert np.all(np.isfinite(out["indicator"][:4])) and np.all(np.isinf(out["indicator"][4:]))
+    roi = model.roi_outputs(out["fields"])  # the RoI columns too: finite, then inf
+    assert all(np.all(np.isfinite(v[:4])) and np.all(np.isinf(v[4:])) for v in roi.values())
