@@ -10,7 +10,8 @@ enable_compilation_cache()
 
 
 HEAVY = ("e2e", "tests.rom.test_cli", "tests.rom.test_dynamics", "tests.rom.test_accuracy",
-         "tests.rom.test_galerkin", "tests.fullfe.test_dask", "tests.rom.test_cubature")
+         "tests.rom.test_galerkin", "tests.fullfe.test_dask", "tests.rom.test_cubature",
+         "tests.rom.test_observers")
 """The groups that take longest (measured from a cold compilation cache), longest first."""
 
 
