@@ -30,7 +30,7 @@ import numpy as np
 
 from rom.reduced import operator as opr
 from rom.reduced.model import activation_history
-from rom.reduced.observers import SUBSTEPS, observe
+from rom.reduced.observers import SUBSTEPS, observe_through
 
 
 def best_wall(f, repeat: int) -> float:
@@ -70,17 +70,16 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
     h = float(model.times[k] - model.times[k - 1])
     frozen = tuple(opr.freeze(m, s, h) for m, s in
                    zip(op.materials, opr.newton_states(op, q), strict=True))
-    # the observers' rows as a solve evaluates them: the grid's and SUBSTEPS sub-step slots
-    spare = model.times[-1] + 1.0 + np.arange(SUBSTEPS)
-    times = jnp.asarray(np.concatenate([model.times, spare]))
-    acts = jnp.asarray(np.concatenate([a_hist, np.full(SUBSTEPS, a_hist[-1])]))
-    Qs = jnp.asarray(np.concatenate([sol.q, np.repeat(sol.q[-1:], SUBSTEPS, axis=0)]))
+    # the observers as a solve evaluates them: the grid's rows and SUBSTEPS (unused) slots
+    times, acts = jnp.asarray(model.times), jnp.asarray(a_hist)
+    unused = jnp.full(SUBSTEPS, jnp.inf), jnp.zeros((SUBSTEPS, op.n_modes))
     observed = sum(p.size for p in (*op.force, op.roi, *op.indicator))
     calls = {  # whole results: a piece returns all that the solve uses of it
         "residual": (op.n_points, lambda x: opr.residual(op, x, frozen, a), q),
         "residual and tangent": (op.n_points,
                                  lambda x: opr.residual_tangent(op, x, frozen, a), q),
-        OBSERVERS: (observed, lambda Q: observe(op, times, acts, Q), Qs),
+        OBSERVERS: (observed, lambda Q: observe_through(op, times, acts, Q, *unused),
+                    jnp.asarray(sol.q)),
     }
     pieces = {name: {"points": int(n), **_cost(f, x, repeat)}
               for name, (n, f, x) in calls.items()}

@@ -38,7 +38,7 @@ from fullfe.materials.laws import MuscleState
 from rom.reduced import newton
 from rom.reduced import operator as opr
 from rom.reduced.newton import Factors, NewtonControl
-from rom.reduced.observers import SUBSTEPS, observe
+from rom.reduced.observers import SUBSTEPS, observe_through
 
 
 class States(NamedTuple):
@@ -385,26 +385,14 @@ def solve_history(op, times, activation, ctl: NewtonControl, fixed: bool = False
 
 def observed(op, times, activation, length, ys: dict, c: Carry) -> dict:
     """``ys`` with the force, the RoI fields and the indicator's residual at each time
-    (:func:`rom.reduced.observers.observe`), their points' history integrated through the
-    steps and the intermediate sub-steps the final carry ``c`` kept (placed in time order);
+    (:func:`rom.reduced.observers.observe_through`), their points' history integrated
+    through the steps and the intermediate sub-steps the final carry ``c`` kept;
     inf from a failed step on; and ``substeps``, how many intermediate sub-steps the solve
     made, with ``substep_times`` (:data:`SUBSTEPS`,), those kept (inf: unused)."""
-    nt, kept = times.shape[0], c.sub_t.shape[0]
-    t_all = jnp.concatenate([times, c.sub_t])
-    order = jnp.argsort(t_all)  # a sub-step lies strictly inside a step: no ties
-    t = t_all[order]
-    spare = times[-1] + 1.0 + jnp.arange(nt + kept, dtype=t.dtype)  # unused slots: after all
-    t = jnp.where(jnp.isfinite(t), t, spare)
-    Q = jnp.concatenate([ys["q"], c.sub_q])[order]
-
-    def at(x):  # the samples at the times, linear between them at the sub-steps (as the loop)
-        return jnp.concatenate([x, jnp.interp(c.sub_t, times, x)])[order]
-
-    out = observe(op, t, at(activation), Q, None if length is None else at(length))
-    at_times = jnp.argsort(order)[:nt]  # where each time went
+    out = observe_through(op, times, activation, ys["q"], c.sub_t, c.sub_q, length)
     ok = ys["converged"]
-    failed = lambda x: jnp.where(ok.reshape((nt,) + (1,) * (x.ndim - 1)), x, jnp.inf)  # noqa
-    ys.update(jax.tree.map(lambda x: failed(x[at_times]), out))
+    failed = lambda x: jnp.where(ok.reshape(ok.shape + (1,) * (x.ndim - 1)), x, jnp.inf)  # noqa
+    ys.update(jax.tree.map(failed, out))
     ys["substeps"], ys["substep_times"] = c.sub_n, c.sub_t
     return ys
 

@@ -198,11 +198,11 @@ class ReducedModel:
             qp = point_quantities(Fb, S, S_vol, self.N)  # (nt, m) each
             if self._roi_weights is None:
                 self._roi_weights = roi_weights(self)
-            W, out = self._roi_weights, {}
+            out = {}
             for q in QUANTITIES:
-                v = qp[q]
-                bad = ~np.all(np.isfinite(v), axis=1)  # from a failed step on: inf, as v
-                means = np.where(bad[:, None], np.inf, np.where(bad[:, None], 0.0, v) @ W.T)
+                bad = ~np.all(np.isfinite(qp[q]), axis=1)  # from a failed step on: inf
+                means = np.where(bad[:, None], 0.0, qp[q]) @ self._roi_weights.T
+                means[bad] = np.inf
                 out.update({roi_column(r, q): means[:, i] for i, r in enumerate(ROI_NAMES)})
             return out
 
@@ -235,7 +235,7 @@ class ReducedModel:
             return ErrorEstimate(f, {}, {}, True, ("no calibrated error model",))
         x = vector(f)
         est, up = model.predict(x)
-        outside = beyond(a, self.times, env) + model.beyond(x) + list(lost_substeps(out))
+        outside = beyond(a, self.times, env) + model.beyond(x) + lost_substeps(out)
         if outside:  # no calibration covers it: no bound there
             up = {g: float("inf") for g in up}
         return ErrorEstimate.judge(f, est, up, True, outside)
@@ -254,15 +254,15 @@ def roi_weights(model) -> np.ndarray:
     return W
 
 
-def lost_substeps(out: dict) -> tuple[str, ...]:
+def lost_substeps(out: dict) -> list[str]:
     """Why a solve's indicator and outputs are not what its loop solved (a reason), when its
     cut-back steps made more sub-steps than the observers keep
     (:data:`rom.reduced.observers.SUBSTEPS`)."""
     n = int(np.asarray(out.get("substeps", 0)))
     if n <= SUBSTEPS:
-        return ()
-    return (f"its cut-back steps made {n} sub-steps, more than the {SUBSTEPS} its outputs "
-            f"and indicator integrate over",)
+        return []
+    return [f"its cut-back steps made {n} sub-steps, more than the {SUBSTEPS} its outputs "
+            f"and indicator integrate over"]
 
 
 def distrust(sol: ReducedSolution) -> str | None:

@@ -32,7 +32,7 @@ from fullfe.fem.element import generalised
 from fullfe.fem.quasistatic import SLOW
 from fullfe.materials.kinematics import plane_strain_c
 from rom.reduced import operator as opr
-from rom.reduced.pointwise import IDENTITY, cbar, fbar
+from rom.reduced.pointwise import cbar, fbar
 
 SUBSTEPS = 16
 """The intermediate sub-steps of cut-back steps whose coordinates a solve keeps, for these
@@ -46,27 +46,12 @@ sub-step does not grow back within the step): five halvings of one step exceed t
 _TWICE = lambda f: jax.vmap(jax.vmap(f))  # noqa: E731  over steps, then points
 
 
-def point_f_history(pts: opr.Points, Q, dL=None):
-    """``f`` (nt, P, 8) at the points at every step's coordinates ``Q`` (nt, r) (an indicator
-    set's extra modes at zero), the grip moved by ``dL`` (nt,) (None: isometric)."""
-    P, _, R = pts.G.shape
-    r = Q.shape[1]
-    G = pts.G[..., :r].reshape(P * 8, r) if r < R else pts.G.reshape(P * 8, r)
-    f = (Q @ G.T).reshape(Q.shape[0], P, 8) + jnp.asarray(IDENTITY, Q.dtype)
-    if dL is None:
-        return f
-    if pts.lift is None:
-        raise ValueError("this reduced model has no lifting of the grip: it was built for "
-                         "isometric contractions")
-    return f + dL[:, None, None] * pts.lift[None]
-
-
 def point_history(material, pts: opr.Points, Q, a, h, dL=None):
     """At every step ``n`` and point ``p``: the point forces ``d`` (nt, P, 8) (cubature
     weights folded in), the total and volumetric PK2 ``S``, ``S_vol`` (nt, P, 6) and ``f``
     (nt, P, 8), of the coordinates ``Q`` (nt, r) under the activation ``a`` (nt,) through
     steps of length ``h`` (nt,) (the first from the rest state: the start)."""
-    f = point_f_history(pts, Q, dL)
+    f = jax.vmap(opr.point_f, in_axes=(None, 0, None if dL is None else 0))(pts, Q, dL)
     c, pull = jax.vjp(_TWICE(cbar), f)
     C = _TWICE(plane_strain_c)(c)
     rest = opr.init_states(material, pts, jnp.zeros(pts.G.shape[-1], Q.dtype))
@@ -107,3 +92,26 @@ def observe(op: opr.CubatureOperator, times, activation, Q, dL=None) -> dict:
         d = point_history(mat, pts, Q, activation, h, dL)[0]
         R = R + d.reshape(Q.shape[0], -1) @ pts.G.reshape(-1, pts.G.shape[-1])
     return {"force": force, "fields": fields, "indicator": R * op.thickness}
+
+
+def observe_through(op: opr.CubatureOperator, times, activation, Q, sub_t, sub_q,
+                    dL=None) -> dict:
+    """:func:`observe` at ``times``, the points' history integrated through the steps and
+    through intermediate sub-steps at ``sub_t`` (k,) (inf: an unused slot) with coordinates
+    ``sub_q`` (k, r), placed in time order among the steps (what a solve evaluates:
+    :func:`rom.reduced.dynamics.observed`). The activation and ``dL`` are their samples at
+    ``times`` and linear between them at the sub-steps, as the solve's loop reads them."""
+    nt, kept = times.shape[0], sub_t.shape[0]
+    t_all = jnp.concatenate([times, sub_t])
+    order = jnp.argsort(t_all)  # a sub-step lies strictly inside a step: no ties
+    t = t_all[order]
+    spare = times[-1] + 1.0 + jnp.arange(nt + kept, dtype=t.dtype)  # unused slots: after all
+    t = jnp.where(jnp.isfinite(t), t, spare)
+
+    def at(x):
+        return jnp.concatenate([x, jnp.interp(sub_t, times, x)])[order]
+
+    out = observe(op, t, at(activation), jnp.concatenate([Q, sub_q])[order],
+                  None if dL is None else at(dL))
+    at_times = jnp.argsort(order)[:nt]  # where each time went
+    return jax.tree.map(lambda x: x[at_times], out)

@@ -13,6 +13,7 @@ from fullfe.muscle.profiles import Profile
 from rom.reduced import dynamics as dyn
 from rom.reduced import operator as opr
 from rom.reduced.newton import NewtonControl
+from rom.reduced.observers import observe
 from rom.reduced.pointwise import fbar, point_force
 from rom.reduction.pod import pod
 from rom.reduction.reductor import GalerkinReductor
@@ -112,7 +113,7 @@ def test_through_a_cut_back_step_they_integrate_its_sub_steps(model):
     np.testing.assert_allclose(out["force"], fine["force"][keep], rtol=1e-6,
                                atol=1e-9 * float(np.max(np.abs(fine["force"]))))
     np.testing.assert_allclose(S, S_fine, rtol=0, atol=1e-6 * scale)
-    whole = dyn.observe(op, jnp.asarray(times), jnp.asarray(a), out["q"])  # no sub-steps
+    whole = observe(op, jnp.asarray(times), jnp.asarray(a), out["q"])  # no sub-steps
     assert float(np.max(np.abs(whole["fields"][1] - S))) > 1e-4 * scale
 
 
