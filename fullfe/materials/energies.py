@@ -1,7 +1,10 @@
 r"""Strain energies of the passive tissues (Eqs. 1-4), as functions of the invariants.
 
-The PK2 stress of an energy is its gradient with respect to the Voigt components of C
-(:func:`pk2`), by :func:`jax.grad`: the laws are written once, as energies.
+The PK2 stress of an energy is :math:`S = 2\,\partial W/\partial C` (:func:`pk2`): the
+energy's derivatives with respect to its four invariants by :func:`jax.grad`, chained with
+the invariants' derivatives with respect to C in closed form
+(:func:`fullfe.materials.kinematics.invariant_stress`). The laws are written once, as
+energies.
 """
 
 from __future__ import annotations
@@ -9,7 +12,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from fullfe.materials.kinematics import VOIGT_SCALE, invariants
+from fullfe.materials.kinematics import invariant_stress, invariants
 
 # exponents (i, j) of the generalized Rivlin matrix law, in the order of Muscle.c
 RIVLIN_EXPONENTS = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))
@@ -47,10 +50,11 @@ def pk2(energy, c, N):
     r"""Voigt PK2 stress :math:`S = 2\,\partial W/\partial C` of ``energy(I1bar, I2bar, I4bar, J)``
     at Voigt ``c`` (6,); ``N`` is the fibre direction used by :math:`\bar I_4`.
 
-    The gradient is taken with respect to the six components as separate scalars: that of
-    the vector itself transposes each of the invariants' indexings into a zero-padded
-    vector, and a compiled reduced solve held 588 such small operations (more than half its
-    instructions; measured in fullfe/ENGINE.md, Speed)."""
-    v = tuple(c[i] for i in range(6))
-    dW = jax.grad(lambda *x: energy(*invariants(x, N)), argnums=tuple(range(6)))(*v)
-    return jnp.asarray(VOIGT_SCALE, dW[0].dtype) * jnp.stack(dW)
+    ``jax.grad`` differentiates the energy in its four scalar invariants only; their
+    derivatives with respect to C are closed forms (a test holds the result against
+    ``jax.grad`` of the energy over the six components of C, to round-off). Through the
+    six components themselves, reverse mode cost thirty times the energy (570 ns a point
+    against 13-20 ns: rom/ROM.md, Speed), and forward-over-reverse for the tangent more."""
+    inv = invariants(c, N)
+    dW = jax.grad(energy, argnums=(0, 1, 2, 3))(*inv)
+    return invariant_stress(dW, inv, c, N)

@@ -67,6 +67,38 @@ def invariants(c, N):
     return j23 * i1, j23**2 * i2, j23 * fibre_invariant(c, N), J
 
 
+def cofactor_c(c):
+    r"""The cofactor :math:`\det C\,C^{-1}` of Voigt ``c``, in Voigt order."""
+    c11, c22, c33, c12, c13, c23 = c[0], c[1], c[2], c[3], c[4], c[5]
+    return jnp.stack([c22 * c33 - c23**2, c11 * c33 - c13**2, c11 * c22 - c12**2,
+                      c13 * c23 - c12 * c33, c12 * c23 - c13 * c22, c12 * c13 - c11 * c23])
+
+
+def invariant_stress(dW, inv, c, N):
+    r"""Voigt :math:`S = 2\,\partial W/\partial C` of an energy of the :func:`invariants`
+    ``inv`` = :math:`(\bar I_1, \bar I_2, \bar I_4, J)` at Voigt ``c``, from its
+    derivatives ``dW`` = :math:`(W_1, W_2, W_4, W_J)` with respect to them:
+
+    .. math::
+        S = 2W_1 J^{-2/3} I + 2W_2 J^{-4/3}(I_1 I - C) + 2W_4 J^{-2/3} N\otimes N
+            + \big[J W_J - \tfrac23(W_1\bar I_1 + 2W_2\bar I_2 + W_4\bar I_4)\big]C^{-1},
+
+    from :math:`\partial\bar I_1/\partial C = J^{-2/3}I - \tfrac13\bar I_1 C^{-1}`,
+    :math:`\partial\bar I_2/\partial C = J^{-4/3}(I_1 I - C) - \tfrac23\bar I_2 C^{-1}`,
+    :math:`\partial\bar I_4/\partial C = J^{-2/3} N\otimes N - \tfrac13\bar I_4 C^{-1}`
+    and :math:`\partial J/\partial C = \tfrac12 J C^{-1}`."""
+    W1, W2, W4, WJ = dW
+    i1b, i2b, i4b, J = inv
+    c = jnp.stack([c[i] for i in range(6)])
+    j23 = J ** (-2.0 / 3.0)
+    i1 = c[0] + c[1] + c[2]
+    eye = jnp.asarray((1.0, 1.0, 1.0, 0.0, 0.0, 0.0), c.dtype)
+    nn = jnp.stack([N[0] ** 2, N[1] ** 2, N[2] ** 2, N[0] * N[1], N[0] * N[2], N[1] * N[2]])
+    spherical = J * WJ - (2.0 / 3.0) * (W1 * i1b + 2.0 * W2 * i2b + W4 * i4b)
+    return (2.0 * W1 * j23 * eye + 2.0 * W2 * j23**2 * (i1 * eye - c)
+            + 2.0 * W4 * j23 * nn.astype(c.dtype) + spherical / J**2 * cofactor_c(c))
+
+
 def right_cauchy_green(F):
     """Voigt ``c`` (6,) of :math:`C = F^T F` for a (3, 3) ``F``."""
     return to_voigt(F.T @ F)

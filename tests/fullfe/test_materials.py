@@ -9,6 +9,8 @@ formulas), so a wrong sign, factor or invariant in the library's energy/autodiff
 with bb = J^(-2/3) F F^T, ab = J^(-1/3) F N, n = F N / |F N|, dev(A) = A - tr(A)/3 I.
 """
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -22,7 +24,9 @@ from fullfe.materials import (
     simple_shear,
     uniaxial_plane_strain,
 )
+from fullfe.materials.energies import matrix_dev, matrix_vol, pk2, tendon_dev, tendon_vol
 from fullfe.materials.fibre import force_length, force_passive, force_velocity
+from fullfe.materials.kinematics import VOIGT_SCALE, invariants
 
 CFG = load_config()
 TEN = CFG["tendon"]
@@ -187,6 +191,39 @@ def test_muscle_closed_form(mats, a):
         Fi = np.linalg.inv(F)
         np.testing.assert_allclose(out.S[j], np.linalg.det(F) * Fi @ want @ Fi.T,
                                    rtol=1e-10, atol=1e-10 * np.abs(out.S[j]).max())
+
+
+def test_pk2_chain_rule_matches_autodiff_over_c(mats):
+    """The PK2 by the invariants' closed-form derivatives (``pk2``) equals ``jax.grad`` of
+    the same energy over the six components of C (the off-diagonal ones counted twice), to
+    round-off: both laws' energies, at full 3-D deformations (no plane strain) and a fibre
+    direction out of the plane."""
+    def by_autodiff(energy, c, N):
+        v = tuple(c[i] for i in range(6))
+        dW = jax.grad(lambda *x: energy(*invariants(x, N)), argnums=tuple(range(6)))(*v)
+        return np.asarray(VOIGT_SCALE) * np.array(dW)
+
+    rng = np.random.default_rng(7)
+    N = jnp.asarray(np.array([0.6, 0.64, 0.48]))
+    m, t = mats["muscle"], mats["tendon"]
+    energies = [
+        lambda i1, i2, i4, J: matrix_dev(i1, i2, i4, m.c, m.k0, m.k1, m.exp_in_compression),
+        lambda i1, i2, i4, J: matrix_vol(J, m.bulk),
+        lambda i1, i2, i4, J: tendon_dev(i1, t.c),
+        lambda i1, i2, i4, J: tendon_vol(J, t.bulk)]
+    checked = 0
+    for _ in range(40):
+        F = np.eye(3) + 0.25 * rng.standard_normal((3, 3))
+        if np.linalg.det(F) < 0.3:
+            continue
+        C = F.T @ F
+        c = jnp.asarray([C[0, 0], C[1, 1], C[2, 2], C[0, 1], C[0, 2], C[1, 2]])
+        for energy in energies:
+            want = by_autodiff(energy, c, N)
+            got = np.asarray(pk2(energy, c, N))
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+        checked += 1
+    assert checked > 20
 
 
 def test_active_fibre_stress_is_along_fibre(mats):
