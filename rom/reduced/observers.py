@@ -60,12 +60,19 @@ def point_history(material, pts: opr.Points, Q, a, h, dL=None):
             lambda x: material.stress_frozen(x, (), an))(Cn))(C, a)
     else:
         parts = _TWICE(material.parts)(C)
+        # the scan with the points on the last axis: 7.9 -> 4.8 ms for the indicator's 251
+        # belly points over 117 rows (XLA vectorises along the points there)
+        advance = jax.vmap(material.advance, in_axes=(-1, -1, None), out_axes=-1)
+        freeze = jax.vmap(material.freeze, in_axes=(-1, None), out_axes=-1)
 
         def step(states, x):
             p, hn = x
-            return opr.advance(material, states, p, hn), opr.freeze(material, states, hn)
+            return advance(states, p, hn), freeze(states, hn)
 
-        _, frozen = jax.lax.scan(step, rest, (parts, h))
+        last = lambda x, axis: jnp.moveaxis(x, axis, -1)  # noqa: E731
+        _, frozen = jax.lax.scan(step, jax.tree.map(lambda x: last(x, 0), rest),
+                                 (jax.tree.map(lambda x: last(x, 1), parts), h))
+        frozen = jax.tree.map(lambda x: jnp.moveaxis(x, -1, 1), frozen)
         S, S_vol = jax.vmap(lambda p, fz, an: jax.vmap(
             lambda pp, zz: material.stress_parts(pp, zz, an))(p, fz))(parts, frozen, a)
     d = pull(pts.weight[None, :, None] * generalised(S))[0]
@@ -80,6 +87,8 @@ def observe(op: opr.CubatureOperator, times, activation, Q, dL=None) -> dict:
     h = jnp.concatenate([jnp.asarray([SLOW], Q.dtype), jnp.diff(times)])
     force = jnp.zeros(Q.shape[0], Q.dtype)
     for mat, pts, rows in zip(op.materials, op.force, op.force_rows, strict=True):
+        if not pts.size:  # a group with no element on the support (the belly): nothing to trace
+            continue
         d = point_history(mat, pts, Q, activation, h, dL)[0]
         force = force - op.thickness * jnp.einsum("npi,pi->n", d, rows)
     _, S, S_vol, f = point_history(op.materials[op.roi_group], op.roi, Q, activation, h, dL)

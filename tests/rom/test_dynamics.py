@@ -78,8 +78,10 @@ def test_the_chord_reuses_kept_factors_and_meets_the_same_test(full_rank):
 
     fom, fe, red = full_rank
     model = red.reduce()
+    ctl = model.control._replace(chord=False)  # Newton
+    model.control = ctl
     sol = model.solve(PROFILE)
-    op, ctl, k = model.op, model.control, 5
+    op, k = model.op, 5
     q = jnp.asarray(sol.q[k])
     states = opr.newton_states(op, q)
     frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, states, strict=True))
