@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from fullfe.materials.kinematics import fibre_tensor
+
 
 def force_length(ls, lo=0.4, hi=1.6):
     r"""Eq. 6, :math:`f_L(\lambda^*)`, taken as 0 outside ``[lo, hi]`` (Blemker et al. 2005)."""
@@ -52,6 +54,4 @@ def fibre_cauchy(lam, rate, a, p):
 
 def fibre_pk2(lam, rate, a, p):
     r""":math:`S_{FB} = \sigma_{FB}\lambda^{-2} N\otimes N`, in Voigt order (6,)."""
-    N = p.N
-    nn = jnp.stack([N[0] ** 2, N[1] ** 2, N[2] ** 2, N[0] * N[1], N[0] * N[2], N[1] * N[2]])
-    return fibre_cauchy(lam, rate, a, p) / lam**2 * nn
+    return fibre_cauchy(lam, rate, a, p) / lam**2 * fibre_tensor(p.N)

@@ -41,6 +41,11 @@ def det_c(c):
             + c13 * (c12 * c23 - c22 * c13))
 
 
+def fibre_tensor(N):
+    r""":math:`N\otimes N` of a direction ``N`` (3,), in Voigt order."""
+    return jnp.stack([N[0] ** 2, N[1] ** 2, N[2] ** 2, N[0] * N[1], N[0] * N[2], N[1] * N[2]])
+
+
 def fibre_invariant(c, N):
     r""":math:`I_4 = N\cdot C N = \lambda^2` (not isochoric)."""
     return (N[0] ** 2 * c[0] + N[1] ** 2 * c[1] + N[2] ** 2 * c[2]
@@ -89,14 +94,13 @@ def invariant_stress(dW, inv, c, N):
     and :math:`\partial J/\partial C = \tfrac12 J C^{-1}`."""
     W1, W2, W4, WJ = dW
     i1b, i2b, i4b, J = inv
-    c = jnp.stack([c[i] for i in range(6)])
+    c = jnp.asarray(c)
     j23 = J ** (-2.0 / 3.0)
     i1 = c[0] + c[1] + c[2]
     eye = jnp.asarray((1.0, 1.0, 1.0, 0.0, 0.0, 0.0), c.dtype)
-    nn = jnp.stack([N[0] ** 2, N[1] ** 2, N[2] ** 2, N[0] * N[1], N[0] * N[2], N[1] * N[2]])
     spherical = J * WJ - (2.0 / 3.0) * (W1 * i1b + 2.0 * W2 * i2b + W4 * i4b)
     return (2.0 * W1 * j23 * eye + 2.0 * W2 * j23**2 * (i1 * eye - c)
-            + 2.0 * W4 * j23 * nn.astype(c.dtype) + spherical / J**2 * cofactor_c(c))
+            + 2.0 * W4 * j23 * fibre_tensor(N).astype(c.dtype) + spherical / J**2 * cofactor_c(c))
 
 
 def right_cauchy_green(F):
