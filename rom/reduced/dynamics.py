@@ -35,10 +35,11 @@ import jax.numpy as jnp
 
 from fullfe.fem.quasistatic import SLOW
 from fullfe.materials.laws import MuscleState
-from rom.reduced import newton
+from rom.reduced import newton, predictor
 from rom.reduced import operator as opr
 from rom.reduced.newton import Factors, NewtonControl
 from rom.reduced.observers import SUBSTEPS, observe_through
+from rom.reduced.predictor import Past
 
 
 class States(NamedTuple):
@@ -61,36 +62,33 @@ class Y(NamedTuple):
 
 
 class Carry(NamedTuple):
-    """What a step carries to the next: the reduced coordinates now, the last two increments
-    of the reduced coordinates, of the activation and of time (the predictor's data), the
-    activation now, the last tangent's LU factors (Newton's chord keeps them), whether the
-    next step is the start, the grip's ΔL now with its last two increments (zeros in an
-    isometric solve), and the intermediate sub-steps of the cut-back steps so far: their end
-    coordinates and times (the first :data:`SUBSTEPS`; unused times are inf) and their
-    number."""
+    """What a step carries to the next: the latest accepted point (the reduced coordinates,
+    the activation, the time and the grip's ΔL, zero in an isometric solve) and the points
+    before it (the predictor's data, :class:`rom.reduced.predictor.Past`), the last tangent's
+    LU factors (Newton's chord keeps them), whether the next step is the start, and the
+    intermediate sub-steps of the cut-back steps so far: their end coordinates and times (the
+    first :data:`SUBSTEPS`; unused times are inf) and their number."""
 
     q: jax.Array
-    dq: jax.Array  # q_n - q_{n-1}
-    dq2: jax.Array  # q_{n-1} - q_{n-2}
     a: jax.Array
-    da: jax.Array
-    da2: jax.Array
-    dt: jax.Array
-    dt2: jax.Array
+    t: jax.Array
+    L: jax.Array  # () ΔL_n
+    past: Past
     factors: Factors
     first: jax.Array  # () True before the start (:func:`rest`): the next step is the start
-    L: jax.Array  # () ΔL_n
-    dL: jax.Array  # () ΔL_n - ΔL_{n-1}
-    dL2: jax.Array  # ()
     sub_q: jax.Array  # (SUBSTEPS, r)
     sub_t: jax.Array  # (SUBSTEPS,)
     sub_n: jax.Array  # () int
 
-    def advanced(self, q, a, h, factors: Factors, L=None) -> Carry:
+    def advanced(self, q, a, t, factors: Factors, L=None, guesses=None) -> Carry:
+        """The carry after a step accepted at ``(q, a, t, L)``; ``guesses``: the step's
+        :func:`predict` candidates, whose errors there are the predictor's record."""
         L = self.L if L is None else L
-        return self._replace(q=q, dq=q - self.q, dq2=self.dq, a=a, da=a - self.a,
-                             da2=self.da, dt=h, dt2=self.dt, factors=factors,
-                             first=jnp.zeros((), bool), L=L, dL=L - self.L, dL2=self.dL)
+        rec = (jnp.full_like(self.past.record, jnp.inf) if guesses is None
+               else predictor.record(*guesses, q))
+        return self._replace(q=q, a=a, t=t, L=L, factors=factors,
+                             past=self.past.pushed(self.q, self.a, self.t, self.L, rec),
+                             first=jnp.zeros((), bool))
 
     def substep(self, q, t, on) -> Carry:
         """With ``q`` at ``t`` kept as an intermediate sub-step where ``on``."""
@@ -101,30 +99,16 @@ class Carry(NamedTuple):
                              sub_n=self.sub_n + on.astype(self.sub_n.dtype))
 
 
-def predict(c: Carry, h, a, ctl: NewtonControl, x=None):
-    r"""The initial guess of a step of length ``h`` to activation ``a``, of second order.
-
-    ``'activation'``: the last two increments fitted as :math:`\Delta q = A\,\Delta a +
-    B\,\Delta t` (two equations for the vectors A, B), which follows the activation when it
-    turns or holds, then :math:`q + A\,(a - a_n) + B\,h`; where that fit is ill-conditioned
-    (the activation's increments proportional to the steps', e.g. a linear ramp) the
-    ``'time'`` predictor: the second-order extrapolation in time (the full model's).
-    ``x``: ``(x_n, its last two increments)`` of another quantity extrapolated the same way
-    (the grip's ΔL: what the guess of q assumes of it), else q."""
-    xn, dx, dx2 = (c.q, c.dq, c.dq2) if x is None else x
-    v1, v0 = dx / c.dt, dx2 / c.dt2
-    acc = (v1 - v0) / (0.5 * (c.dt + c.dt2))
-    by_time = xn + h * v1 + 0.5 * h * (c.dt + h) * acc  # v1 is the rate half a step back
-    if ctl.predictor != "activation":
-        return by_time
-    det = c.da * c.dt2 - c.da2 * c.dt
-    scale = jnp.maximum(jnp.abs(c.da), jnp.abs(c.da2)) * jnp.maximum(c.dt, c.dt2)
-    good = jnp.abs(det) > 0.05 * scale
-    safe = jnp.where(good, det, 1.0)
-    A = (dx * c.dt2 - dx2 * c.dt) / safe
-    B = (c.da * dx2 - c.da2 * dx) / safe
-    by_activation = xn + A * (a - c.a) + B * h
-    return jnp.where(good, by_activation, by_time)
+def predict(c: Carry, t, a, ctl: NewtonControl):
+    """The initial guess of a step to time ``t`` and activation ``a``, by the extrapolation
+    ``ctl.predictor`` chooses (:mod:`rom.reduced.predictor`): ``(q, ΔL, guesses)``, the grip's
+    ΔL extrapolated as q is (what the guess of q assumes of it), and ``guesses`` every
+    candidate's guess of q with its validity (:meth:`Carry.advanced` keeps their errors)."""
+    W, valid = predictor.weights(c.past, c.a, c.t, a, t)
+    P = predictor.extrapolate(W, c.q, c.past.q)
+    i = predictor.choose(valid, c.past.record, ctl.predictor)
+    L = predictor.pick(predictor.extrapolate(W, c.L, c.past.L), i, c.L)
+    return predictor.pick(P, i, c.q), L, (P, valid)
 
 
 UNEXPLAINED = 1e-6
@@ -135,18 +119,20 @@ and where the extrapolation of a curved ΔL(t) misses; not through a constant-ve
 which the extrapolation follows to round-off."""
 
 
-def _guess(op, s, h, hp, a, frozen, ctl, length):
+def _guess(op, s, h, a, frozen, ctl, length):
     """The step's Newton guess, the factors it starts from and whether they are to be
-    evaluated afresh, and the evaluations it cost: the predictor's (``q`` at a retry and at
-    the start), then, under a length history, the consistent predictor where the grip's
-    increment is not what the predictor assumed of it."""
-    first, c = s.carry.first, s.carry
-    cold = s.retry | first
-    guess = jnp.where(cold, c.q, predict(c, hp, a, ctl))
+    evaluated afresh, the evaluations it cost, the grip's ΔL at its end (None: isometric) and
+    the predictor's candidates: the predictor's guess (``q`` at a retry and at the start),
+    then, under a length history, the consistent predictor where the grip's increment is not
+    what the predictor assumed of it."""
+    c = s.carry
+    cold = s.retry | c.first
+    q1, Lg, guesses = predict(c, s.t + h, a, ctl)
+    guess = jnp.where(cold, c.q, q1)
     if length is None:
-        return guess, c.factors, cold, 0, None
+        return guess, c.factors, cold, 0, None, guesses
     L1 = length(s.t + h)
-    Lg = jnp.where(cold, c.L, predict(c, hp, a, ctl, (c.L, c.dL, c.dL2)))
+    Lg = jnp.where(cold, c.L, Lg)
     miss = jnp.abs(L1 - Lg) > UNEXPLAINED * jnp.abs(L1 - c.L)
 
     def corrected(_):
@@ -157,7 +143,7 @@ def _guess(op, s, h, hp, a, frozen, ctl, length):
         return guess, c.factors, cold, jnp.array(0)
 
     q, fac, fresh, n = jax.lax.cond(miss, corrected, kept, None)
-    return q, fac, fresh, n, L1
+    return q, fac, fresh, n, L1, guesses
 
 
 def accept(op, st: States, parts, h) -> States:
@@ -207,14 +193,14 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         load = a if length is None else (a, length(s.t + h))
         first = s.carry.first
         hp = jnp.where(first, jnp.asarray(SLOW, h.dtype), h)  # the physical length
-        # the start's increments are zero: its guess is q (the predictor's products of
-        # SLOW-long steps would overflow in single precision)
+        # the start (cold, as a retry) starts from q: the predictor has no point before it
         frozen = _frozen(op, s.states, hp)
-        guess, fac0, fresh, n0, L1 = _guess(op, s, h, hp, a, frozen, ctl, length)
+        guess, fac0, fresh, n0, L1, guesses = _guess(op, s, h, a, frozen, ctl, length)
         q, fac, parts, n, nt, ok = newton.robust(op, guess, frozen, load, ctl, fac0, fresh)
         n, nt = n + n0, nt + n0
         new_st = accept(op, s.states, parts, hp)
-        nc = s.carry.advanced(q, a, hp, fac, L1).substep(q, s.t + h, ok & (s.t + h < end))
+        nc = s.carry.advanced(q, a, s.t + h, fac, L1, guesses).substep(
+            q, s.t + h, ok & (s.t + h < end))
         pick = lambda u, v: jax.tree.map(lambda x, y: jnp.where(ok, x, y), u, v)  # noqa: E731
         # as the full model: a failure from the extrapolated guess is retried once from the
         # last state, then the step is halved (the start, from rest, is neither)
@@ -236,18 +222,19 @@ def fixed_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl,
     a = activation(t1)
     L1 = None if length is None else length(t1)
     load = a if length is None else (a, L1)
-    q, fac, parts, n, nt, ok = newton.fixed(op, predict(c, h, a, ctl), _frozen(op, st, h),
-                                            load, ctl)
-    return c.advanced(q, a, h, fac, L1), accept(op, st, parts, h), (n, nt), jnp.array(0), ok
+    guess, _, guesses = predict(c, t1, a, ctl)
+    q, fac, parts, n, nt, ok = newton.fixed(op, guess, _frozen(op, st, h), load, ctl)
+    return (c.advanced(q, a, t1, fac, L1, guesses), accept(op, st, parts, h), (n, nt),
+            jnp.array(0), ok)
 
 
 def rest(op, a0) -> tuple[Carry, States]:
     """Before the first instant: ``q = 0``, the states history-free there, and the carry of
     a step that is the start (``first``), at the activation ``a0``."""
     q0 = jnp.zeros(op.n_modes, op.newton[0].G.dtype)
-    zero, slow = jnp.zeros((), q0.dtype), jnp.asarray(SLOW, q0.dtype)
-    carry = Carry(q0, q0, q0, jnp.asarray(a0, q0.dtype), zero, zero, slow, slow,
-                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool), zero, zero, zero,
+    zero = jnp.zeros((), q0.dtype)
+    carry = Carry(q0, jnp.asarray(a0, q0.dtype), zero, zero, Past.empty(q0.size, q0.dtype),
+                  Factors.none(q0.size, q0.dtype), jnp.ones((), bool),
                   jnp.zeros((SUBSTEPS, q0.size), q0.dtype),
                   jnp.full(SUBSTEPS, jnp.inf, q0.dtype), jnp.array(0))
     return carry, States(opr.newton_states(op, q0))

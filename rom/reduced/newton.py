@@ -9,15 +9,19 @@ states are those of that evaluation (no update pass).
 
 Two variants, one step each:
 
-- :func:`robust`: a chord iteration (simplified Newton) in a ``while_loop``. The tangent's LU
-  factors are kept across iterations and across steps, and refreshed only where the chord
+- :func:`robust`: a chord iteration (simplified Newton) in a ``while_loop``. The tangent's
+  inverse is kept across iterations and across steps, and refreshed only where the chord
   contracts too slowly (:data:`RATE`), where it does not contract (the tangent is then
   evaluated at the same iterate before stepping on), after a trial that inverts an element
-  (halved), and at a step that has none (the start, a retry). Each iteration evaluates the
-  residual alone; the convergence test is the one above, with the kept factors. It is
-  damped where a trial inverts an element, has the full model's divergence guard and
-  returns ``converged = False`` instead of raising; :mod:`rom.reduced.dynamics` then cuts the step
-  back.
+  (halved), and at a step that has none (the start, a retry). With ``secant``, each
+  residual-only iteration first updates the kept inverse by Broyden's rule over the step just
+  taken (:meth:`Factors.secant`): where the tangent has changed since it was evaluated (the
+  fibres' rate term turns it within a few steps), the update learns the change along the
+  directions the iteration explores, at the cost of a rank-one product. Each iteration
+  evaluates the residual alone; the convergence test is the one above, with the kept
+  inverse. It is damped where a trial inverts an element, has the full model's divergence
+  guard and returns ``converged = False`` instead of raising; :mod:`rom.reduced.dynamics`
+  then cuts the step back.
 - :func:`fixed`: a fixed number of full Newton evaluations, no ``while_loop`` and no
   ``cond``, so that ``vmap`` over many histories computes only what each needs; a member
   that it flags as unconverged is solved again by the robust path.
@@ -29,7 +33,6 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax.scipy.linalg import lu_factor, lu_solve
 
 from rom.reduced import operator as opr
 
@@ -54,9 +57,10 @@ class NewtonControl(NamedTuple):
     ``xtol``/``xatol``/``ratol``: the convergence tests above; ``max_iter``: evaluations per step;
     ``max_halvings``: damping halvings of one trial; ``max_cutbacks``: halvings of a step
     (:mod:`rom.reduced.dynamics`); ``fixed_evaluations``: of the batched path; ``predictor``:
-    ``'activation'`` (the last increment scaled by the activation's) or ``'time'``;
-    ``chord``: keep the tangent's factors across iterations and steps (:func:`robust`), else
-    a fresh tangent at every evaluation that is not within :data:`NEAR` of convergence.
+    the step's initial guess (:mod:`rom.reduced.predictor`); ``chord``: keep the tangent's
+    inverse across iterations and steps (:func:`robust`), else a fresh tangent at every
+    evaluation that is not within :data:`NEAR` of convergence; ``secant`` (with ``chord``):
+    the kept inverse updated by Broyden's rule at each iteration.
     """
 
     xtol: float
@@ -68,24 +72,36 @@ class NewtonControl(NamedTuple):
     fixed_evaluations: int = 3
     predictor: str = "activation"
     chord: bool = False
+    secant: bool = False
 
 
 class Factors(NamedTuple):
-    """The LU factors of a reduced tangent (:func:`jax.scipy.linalg.lu_factor`)."""
+    """The kept approximation of a reduced tangent's inverse: the inverse of a tangent,
+    with the secant updates of the iterations since (:meth:`secant`)."""
 
-    lu: jax.Array  # (r, r)
-    piv: jax.Array  # (r,)
+    inv: jax.Array  # (r, r)
 
     @staticmethod
     def none(r: int, dtype) -> Factors:
-        return Factors(jnp.eye(r, dtype=dtype), jnp.arange(r, dtype=jnp.int32))
+        return Factors(jnp.eye(r, dtype=dtype))
 
     @staticmethod
     def of(K) -> Factors:
-        return Factors(*lu_factor(K))
+        return Factors(jnp.linalg.inv(K))
 
     def solve(self, R):
-        return lu_solve((self.lu, self.piv), R)
+        return self.inv @ R
+
+    def secant(self, s, y) -> Factors:
+        r"""Broyden's update ("good" Broyden, inverse form) by the step ``s`` and the change
+        of the residual ``y`` over it: the least change of the tangent :math:`B` with
+        :math:`B s = y`, :math:`H \leftarrow H + (s - Hy)\,s^T H / (s^T H y)` (unchanged
+        where :math:`s^T H y` vanishes)."""
+        Hy = self.inv @ y
+        den = s @ Hy
+        ok = jnp.abs(den) > 1e-12 * jnp.linalg.norm(s) * jnp.linalg.norm(Hy)
+        upd = jnp.outer(s - Hy, s @ self.inv) / jnp.where(ok, den, 1.0)
+        return Factors(jnp.where(ok, self.inv + upd, self.inv))
 
 
 class _It(NamedTuple):
@@ -96,6 +112,8 @@ class _It(NamedTuple):
     alpha: jax.Array  # the trial is q + alpha dq
     fresh: jax.Array  # the trial's evaluation computes (and factors) the tangent
     last: jax.Array  # |dq| of the last correction with these factors (inf: none yet)
+    R: jax.Array  # the residual at q (where ``seen``)
+    seen: jax.Array  # q was evaluated in this step
     parts: tuple  # the accepted evaluation's parts
     evaluations: jax.Array
     tangents: jax.Array
@@ -126,7 +144,7 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
     converged)``."""
     it = _It(q0, jnp.array(jnp.inf, q0.dtype), factors, jnp.zeros_like(q0),
              jnp.array(0.0, q0.dtype), jnp.asarray(fresh) | (not ctl.chord),
-             jnp.array(jnp.inf, q0.dtype),
+             jnp.array(jnp.inf, q0.dtype), jnp.zeros_like(q0), jnp.array(False),
              opr.parts_like(op, frozen, a), jnp.array(0), jnp.array(0), jnp.array(0),
              jnp.array(False), jnp.array(False))
 
@@ -137,6 +155,10 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
         x = c.q + c.alpha * c.dq
         R, fac, parts, jmin = _evaluate(op, x, frozen, a, c.factors, c.fresh)
         rn = jnp.linalg.norm(R)
+        if ctl.chord and ctl.secant:  # the kept inverse learns from the step just taken
+            learn = ~c.fresh & c.seen & jnp.isfinite(rn) & (jmin > 0)
+            fac = jax.tree.map(lambda u, v: jnp.where(learn, u, v),
+                               fac.secant(x - c.q, R - c.R), fac)
         dq = -fac.solve(R)
         dn = jnp.linalg.norm(dq)
         sane = jnp.isfinite(rn) & jnp.all(jnp.isfinite(dq)) & (jmin > 0)
@@ -159,6 +181,7 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
                    alpha=jnp.where(again, 0.0, jnp.where(sane, 1.0, 0.5 * c.alpha)),
                    fresh=again | ~sane | renew,
                    last=jnp.where(ok, dn, jnp.where(again, jnp.inf, c.last)),
+                   R=jnp.where(sane, R, c.R), seen=sane | c.seen,
                    parts=pick(parts, c.parts), evaluations=n,
                    tangents=c.tangents + c.fresh.astype(c.tangents.dtype), halvings=halvings,
                    done=done,

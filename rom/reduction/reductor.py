@@ -181,8 +181,9 @@ class GalerkinReductor:
         rate, s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
         ``bucket``, ``at_least``: see :meth:`operator`."""
         settings = RomSettings.from_config(self.fom.cfg)
-        control = control or NewtonControl(xtol=settings.xtol,
-                                           chord=settings.tangent == "chord")
+        control = control or NewtonControl(xtol=settings.xtol, predictor=settings.predictor,
+                                           chord=settings.tangent in ("chord", "secant"),
+                                           secant=settings.tangent == "secant")
         lag = float(settings.rate_lag if rate_lag is None else rate_lag)
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")

@@ -13,9 +13,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from fullfe.base.config import require
+from rom.reduced.predictor import PREDICTORS
 
-TANGENTS = ("newton", "chord")
+TANGENTS = ("newton", "chord", "secant")
 """The Newton variants of ``[rom] tangent`` (:mod:`rom.reduced.newton`)."""
+
+ADDED = {"predictor": "activation"}
+"""``[rom]`` keys added after models were trained, with the value that those models' solves
+had: a model file that records no such key is solved as it was."""
 
 
 def _positive(value, key: str, integer: bool = False, zero: bool = False) -> float | int:
@@ -38,7 +43,9 @@ class RomSettings:
     ``cubature_rtol``: relative training residual of the empirical cubature's greedy NNLS;
     ``cubature_stride``: every how many steps of a training history the cubature is fitted;
     ``rate_lag``: the lag of the fibre stretch rate (s); ``xtol``: Newton's step tolerance;
-    ``tangent``: ``"newton"`` or ``"chord"`` (:mod:`rom.reduced.newton`);
+    ``tangent``: ``"newton"``, ``"chord"`` or ``"secant"`` (:mod:`rom.reduced.newton`);
+    ``predictor``: the step's initial guess, ``"activation"``, ``"time"`` or ``"adaptive"``
+    (:mod:`rom.reduced.predictor`);
     ``indicator_modes``: the extra POD modes of the error indicator; ``greedy_budget``: FE runs
     the greedy training may add; ``greedy_candidates``: histories it screens;
     ``greedy_per_iteration``: FE runs per iteration (in parallel); ``calibration_runs``: FE runs
@@ -57,6 +64,7 @@ class RomSettings:
     rate_lag: float
     xtol: float
     tangent: str
+    predictor: str
     indicator_modes: int
     greedy_budget: int
     greedy_candidates: int
@@ -90,6 +98,9 @@ class RomSettings:
         if self.tangent not in TANGENTS:
             raise ValueError(f"'rom.tangent' must be one of {', '.join(TANGENTS)}, got "
                              f"{self.tangent!r}")
+        if self.predictor not in PREDICTORS:
+            raise ValueError(f"'rom.predictor' must be one of {', '.join(PREDICTORS)}, got "
+                             f"{self.predictor!r}")
         _positive(self.indicator_modes, "indicator_modes", integer=True)
         _positive(self.greedy_budget, "greedy_budget", integer=True, zero=True)
         _positive(self.greedy_candidates, "greedy_candidates", integer=True)
@@ -110,6 +121,7 @@ class RomSettings:
         unknown = sorted(set(table) - set(names))
         if unknown:
             raise ValueError(f"unknown key(s) {unknown} in [rom]; allowed: {', '.join(names)}")
+        table = {**ADDED, **table}
         return cls(**{n: require(table, n, "rom") for n in names})
 
     def replace(self, **changes) -> RomSettings:

@@ -70,15 +70,18 @@ def test_the_start_is_the_first_step_and_leaves_the_history_free_state(full_rank
 
 
 def test_the_chord_reuses_kept_factors_and_meets_the_same_test(full_rank):
-    """``[rom] tangent = "chord"`` (rom/reduced/newton.py): from near a solution, with the factors a
-    Newton solve left there, the chord converges on residuals alone (no tangent), where
-    Newton takes one; both meet the same test, so they agree to the tolerance. A whole
-    solve with the chord agrees with Newton's far below the model's errors."""
+    """``[rom] tangent = "chord"`` and ``"secant"`` (rom/reduced/newton.py): from near a
+    solution, with the inverse a Newton solve left there, the chord converges on residuals
+    alone (no tangent), where Newton takes one, and so does the secant form; all meet the same
+    test, so they agree to the tolerance. A whole solve with the model's default (the secant
+    form, the adaptive predictor) agrees with Newton's far below the model's errors."""
     from rom.reduced.newton import Factors, robust
 
     fom, fe, red = full_rank
     model = red.reduce()
-    ctl = model.control._replace(chord=False)  # Newton
+    default = model.control
+    assert default.chord and default.secant and default.predictor == "adaptive"
+    ctl = default._replace(chord=False)  # Newton
     model.control = ctl
     sol = model.solve(PROFILE)
     op, k = model.op, 5
@@ -91,12 +94,12 @@ def test_the_chord_reuses_kept_factors_and_meets_the_same_test(full_rank):
                                  True)
     assert bool(ok) and int(nt) >= 1
     near = qn * (1 + 1e-5)
-    chord = ctl._replace(chord=True)
-    qc, _, _, n, nt, ok = step(op, near, frozen, a, chord, fac, False)
-    assert bool(ok) and int(nt) == 0 and int(n) >= 2
-    assert float(jnp.linalg.norm(qc - qn)) <= 2 * ctl.xtol * float(jnp.linalg.norm(qn))
+    for variant in (ctl._replace(chord=True, secant=False), default):
+        qc, _, _, n, nt, ok = step(op, near, frozen, a, variant, fac, False)
+        assert bool(ok) and int(nt) == 0 and int(n) >= 2
+        assert float(jnp.linalg.norm(qc - qn)) <= 2 * ctl.xtol * float(jnp.linalg.norm(qn))
     assert int(step(op, near, frozen, a, ctl, fac, False)[4]) >= 1  # Newton: a tangent
-    model.control = chord
+    model.control = default
     whole = model.solve(PROFILE)
     assert whole.all_converged and np.all(whole.tangents <= whole.iterations)
     assert rel(whole.history.force, sol.history.force) < 1e-8  # measured 1.7e-10
