@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.scipy.linalg import lu_factor, lu_solve
 
 from rom.reduced import operator as opr
 
@@ -75,33 +76,58 @@ class NewtonControl(NamedTuple):
     secant: bool = False
 
 
-class Factors(NamedTuple):
-    """The kept approximation of a reduced tangent's inverse: the inverse of a tangent,
-    with the secant updates of the iterations since (:meth:`secant`)."""
+UPDATES = 16
+"""The most secant updates one tangent's factors keep; past them the chord iterates on
+without learning until a tangent is refreshed."""
 
-    inv: jax.Array  # (r, r)
+
+class Factors(NamedTuple):
+    r"""A reduced tangent's LU factors (:func:`jax.scipy.linalg.lu_factor`) and the secant
+    updates since it was evaluated: the inverse they stand for is
+    :math:`H = E_m\cdots E_1 K^{-1}`, :math:`E_i = I + w_i s_i^T` (Broyden's good update in
+    product form, :meth:`learned`), applied with one LU solve and :math:`m` rank-one
+    products."""
+
+    lu: jax.Array  # (r, r)
+    piv: jax.Array  # (r,)
+    w: jax.Array  # (UPDATES, r)
+    s: jax.Array  # (UPDATES, r)
+    m: jax.Array  # () int: updates kept
 
     @staticmethod
     def none(r: int, dtype) -> Factors:
-        return Factors(jnp.eye(r, dtype=dtype))
+        z = jnp.zeros((UPDATES, r), dtype)
+        return Factors(jnp.eye(r, dtype=dtype), jnp.arange(r, dtype=jnp.int32), z, z,
+                       jnp.array(0, jnp.int32))
 
     @staticmethod
     def of(K) -> Factors:
-        return Factors(jnp.linalg.inv(K))
+        z = jnp.zeros((UPDATES, K.shape[0]), K.dtype)
+        return Factors(*lu_factor(K), z, z, jnp.array(0, jnp.int32))
 
     def solve(self, R):
-        return self.inv @ R
+        """:math:`H R`."""
+        v = lu_solve((self.lu, self.piv), R)
+        return jax.lax.fori_loop(0, self.m, lambda i, v: v + self.w[i] * (self.s[i] @ v), v)
 
-    def secant(self, s, y) -> Factors:
-        r"""Broyden's update ("good" Broyden, inverse form) by the step ``s`` and the change
-        of the residual ``y`` over it: the least change of the tangent :math:`B` with
-        :math:`B s = y`, :math:`H \leftarrow H + (s - Hy)\,s^T H / (s^T H y)` (unchanged
-        where :math:`s^T H y` vanishes)."""
-        Hy = self.inv @ y
+    def learned(self, s, v, dq):
+        r"""The factors with Broyden's update by the step ``s`` just taken, and the new
+        correction's :math:`H'R`. ``v`` is :math:`HR` at the step's end, ``dq`` the correction
+        :math:`-HR_0` at its start, so :math:`Hy = v + dq` for the change :math:`y = R - R_0`
+        of the residual without another solve; the update
+        :math:`H' = (I + w s^T) H`, :math:`w = (s - Hy)/(s^T H y)`, makes :math:`H' y = s`
+        and leaves :math:`H` unchanged on the vectors :math:`u` with :math:`s^T H u = 0`.
+        Unchanged where :math:`s^T H y` vanishes or the updates are full
+        (:data:`UPDATES`)."""
+        Hy = v + dq
         den = s @ Hy
-        ok = jnp.abs(den) > 1e-12 * jnp.linalg.norm(s) * jnp.linalg.norm(Hy)
-        upd = jnp.outer(s - Hy, s @ self.inv) / jnp.where(ok, den, 1.0)
-        return Factors(jnp.where(ok, self.inv + upd, self.inv))
+        ok = (jnp.abs(den) > 1e-12 * jnp.linalg.norm(s) * jnp.linalg.norm(Hy)) \
+            & (self.m < UPDATES)
+        w = (s - Hy) / jnp.where(ok, den, 1.0)
+        k = jnp.minimum(self.m, UPDATES - 1)
+        new = self._replace(w=self.w.at[k].set(w), s=self.s.at[k].set(s), m=self.m + 1)
+        out = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, self)
+        return out, jnp.where(ok, v + w * (s @ v), v)
 
 
 class _It(NamedTuple):
@@ -112,7 +138,6 @@ class _It(NamedTuple):
     alpha: jax.Array  # the trial is q + alpha dq
     fresh: jax.Array  # the trial's evaluation computes (and factors) the tangent
     last: jax.Array  # |dq| of the last correction with these factors (inf: none yet)
-    R: jax.Array  # the residual at q (where ``seen``)
     seen: jax.Array  # q was evaluated in this step
     parts: tuple  # the accepted evaluation's parts
     evaluations: jax.Array
@@ -144,7 +169,7 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
     converged)``."""
     it = _It(q0, jnp.array(jnp.inf, q0.dtype), factors, jnp.zeros_like(q0),
              jnp.array(0.0, q0.dtype), jnp.asarray(fresh) | (not ctl.chord),
-             jnp.array(jnp.inf, q0.dtype), jnp.zeros_like(q0), jnp.array(False),
+             jnp.array(jnp.inf, q0.dtype), jnp.array(False),
              opr.parts_like(op, frozen, a), jnp.array(0), jnp.array(0), jnp.array(0),
              jnp.array(False), jnp.array(False))
 
@@ -155,11 +180,12 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
         x = c.q + c.alpha * c.dq
         R, fac, parts, jmin = _evaluate(op, x, frozen, a, c.factors, c.fresh)
         rn = jnp.linalg.norm(R)
-        if ctl.chord and ctl.secant:  # the kept inverse learns from the step just taken
+        v = fac.solve(R)
+        if ctl.chord and ctl.secant:  # the kept factors learn from the step just taken
             learn = ~c.fresh & c.seen & jnp.isfinite(rn) & (jmin > 0)
-            fac = jax.tree.map(lambda u, v: jnp.where(learn, u, v),
-                               fac.secant(x - c.q, R - c.R), fac)
-        dq = -fac.solve(R)
+            fac, v = jax.tree.map(lambda u, w: jnp.where(learn, u, w),
+                                  fac.learned(x - c.q, v, c.dq), (fac, v))
+        dq = -v
         dn = jnp.linalg.norm(dq)
         sane = jnp.isfinite(rn) & jnp.all(jnp.isfinite(dq)) & (jmin > 0)
         done = sane & _small(x, dq, ctl, rn)
@@ -181,7 +207,7 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
                    alpha=jnp.where(again, 0.0, jnp.where(sane, 1.0, 0.5 * c.alpha)),
                    fresh=again | ~sane | renew,
                    last=jnp.where(ok, dn, jnp.where(again, jnp.inf, c.last)),
-                   R=jnp.where(sane, R, c.R), seen=sane | c.seen,
+                   seen=sane | c.seen,
                    parts=pick(parts, c.parts), evaluations=n,
                    tangents=c.tangents + c.fresh.astype(c.tangents.dtype), halvings=halvings,
                    done=done,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rom.reduced import predictor as pr
-from rom.reduced.newton import Factors
+from rom.reduced.newton import UPDATES, Factors
 
 jax.config.update("jax_enable_x64", True)
 R = 3  # reduced coordinates of the test histories
@@ -105,15 +105,24 @@ def test_the_grip_is_extrapolated_with_the_same_weights():
 
 
 def test_broyden_meets_the_secant_equation():
+    """The kept factors' update (rom/reduced/newton.py, ``Factors.learned``): the new inverse
+    maps the residual's change over the step to the step, changes nothing on the vectors
+    orthogonal to it in the sense of the update, and stops at its capacity."""
     rng = np.random.default_rng(1)
     K = jnp.asarray(rng.normal(size=(6, 6)) + 6 * np.eye(6))
     f = Factors.of(K)
     np.testing.assert_allclose(f.solve(K @ jnp.ones(6)), np.ones(6), rtol=1e-12)
-    s, y = jnp.asarray(rng.normal(size=6)), jnp.asarray(rng.normal(size=6))
-    g = f.secant(s, y)
-    np.testing.assert_allclose(g.solve(y), s, rtol=1e-10)  # H y = s
-    w = f.inv.T @ s
-    v = jnp.asarray(rng.normal(size=6))
-    v = v - (v @ w) / (w @ w) * w  # s^T H v = 0: the inverse is unchanged there (least change)
-    np.testing.assert_allclose(g.inv @ v, f.inv @ v, rtol=1e-10, atol=1e-12)
-    np.testing.assert_array_equal(f.secant(s, jnp.zeros(6)).inv, f.inv)  # s^T H y = 0
+    R0, R1, s = (jnp.asarray(rng.normal(size=6)) for _ in range(3))
+    g, v = f.learned(s, f.solve(R1), -f.solve(R0))
+    assert int(g.m) == 1
+    np.testing.assert_allclose(g.solve(R1 - R0), s, rtol=1e-10)  # H' y = s
+    np.testing.assert_allclose(v, g.solve(R1), rtol=1e-12)  # the new correction's H'R
+    z = jnp.linalg.solve(K.T, s)  # H^T s
+    u = jnp.asarray(rng.normal(size=6))
+    u = u - (u @ z) / (z @ z) * z  # s^T H u = 0: unchanged there (least change)
+    np.testing.assert_allclose(g.solve(u), f.solve(u), rtol=1e-10, atol=1e-12)
+    same, _ = f.learned(s, f.solve(R0), -f.solve(R0))  # no change of the residual: s^T H y = 0
+    assert int(same.m) == 0
+    for _ in range(UPDATES + 2):
+        g, _ = g.learned(*(jnp.asarray(rng.normal(size=6)) for _ in range(3)))
+    assert int(g.m) == UPDATES
