@@ -80,12 +80,12 @@ class Carry(NamedTuple):
     sub_t: jax.Array  # (SUBSTEPS,)
     sub_n: jax.Array  # () int
 
-    def advanced(self, q, a, t, factors: Factors, L=None, guesses=None) -> Carry:
-        """The carry after a step accepted at ``(q, a, t, L)``; ``guesses``: the step's
-        :func:`predict` candidates, whose errors there are the predictor's record."""
+    def advanced(self, q, a, t, factors: Factors, L, guesses) -> Carry:
+        """The carry after a step accepted at ``(q, a, t, L)`` (``L`` None: isometric);
+        ``guesses``: the step's :func:`predict` candidates, whose errors there are the
+        predictor's record."""
         L = self.L if L is None else L
-        rec = (jnp.full_like(self.past.record, jnp.inf) if guesses is None
-               else predictor.record(*guesses, q))
+        rec = predictor.record(*guesses, q)
         return self._replace(q=q, a=a, t=t, L=L, factors=factors,
                              past=self.past.pushed(self.q, self.a, self.t, self.L, rec),
                              first=jnp.zeros((), bool))

@@ -9,17 +9,17 @@ states are those of that evaluation (no update pass).
 
 Two variants, one step each:
 
-- :func:`robust`: a chord iteration (simplified Newton) in a ``while_loop``. The tangent's
-  inverse is kept across iterations and across steps, and refreshed only where the chord
+- :func:`robust`: a chord iteration (simplified Newton) in a ``while_loop``. The tangent's LU
+  factors are kept across iterations and across steps, and refreshed only where the chord
   contracts too slowly (:data:`RATE`), where it does not contract (the tangent is then
   evaluated at the same iterate before stepping on), after a trial that inverts an element
   (halved), and at a step that has none (the start, a retry). With ``secant``, each
-  residual-only iteration first updates the kept inverse by Broyden's rule over the step just
-  taken (:meth:`Factors.secant`): where the tangent has changed since it was evaluated (the
+  residual-only iteration first updates the kept factors by Broyden's rule over the step just
+  taken (:meth:`Factors.learned`): where the tangent has changed since it was evaluated (the
   fibres' rate term turns it within a few steps), the update learns the change along the
   directions the iteration explores, at the cost of a rank-one product. Each iteration
   evaluates the residual alone; the convergence test is the one above, with the kept
-  inverse. It is damped where a trial inverts an element, has the full model's divergence
+  factors. It is damped where a trial inverts an element, has the full model's divergence
   guard and returns ``converged = False`` instead of raising; :mod:`rom.reduced.dynamics`
   then cuts the step back.
 - :func:`fixed`: a fixed number of full Newton evaluations, no ``while_loop`` and no
@@ -59,9 +59,9 @@ class NewtonControl(NamedTuple):
     ``max_halvings``: damping halvings of one trial; ``max_cutbacks``: halvings of a step
     (:mod:`rom.reduced.dynamics`); ``fixed_evaluations``: of the batched path; ``predictor``:
     the step's initial guess (:mod:`rom.reduced.predictor`); ``chord``: keep the tangent's
-    inverse across iterations and steps (:func:`robust`), else a fresh tangent at every
+    factors across iterations and steps (:func:`robust`), else a fresh tangent at every
     evaluation that is not within :data:`NEAR` of convergence; ``secant`` (with ``chord``):
-    the kept inverse updated by Broyden's rule at each iteration.
+    the kept factors updated by Broyden's rule at each iteration.
     """
 
     xtol: float

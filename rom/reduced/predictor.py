@@ -35,11 +35,12 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 CANDIDATES = ("t1", "t2", "act2", "t3", "a3", "t4", "a4")
 """The extrapolations (module docstring), in the order of :func:`features`."""
 
-POINTS = jnp.array([2, 3, 3, 4, 4, 5, 5])
+POINTS = np.array([2, 3, 3, 4, 4, 5, 5])
 """The accepted points each candidate interpolates, the latest included."""
 
 DEPTH = 4
