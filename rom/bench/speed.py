@@ -5,7 +5,9 @@ one profile (serial, this process); the reduced model's online time for the same
 (after compilation); its slowest history of the validation set; a batch of random histories
 of the what-if family (``random:seed=N``) in one call, and how many converged; the first
 call in a new process (start-up, loading the compiled program, the solve); a warm
-``pennate query`` (a new process). It prints the table with the ratios and the targets,
+``pennate query`` (a new process); one force inference (``pennate infer``'s fit, after
+compilation, and the command in a new process) from the main job's FE strains of
+:data:`INFER_PROFILE`. It prints the table with the ratios and the targets,
 then where a step's time goes and the floor that puts under a profile (:mod:`rom.bench.costs`),
 and the online stage in single precision beside double (:mod:`rom.bench.precision`).
 With ``validate``, also the trust on the validation set (:mod:`rom.training.validate`).
@@ -32,6 +34,9 @@ from rom.training.pipeline import TIMED_PROFILE
 
 log = logging.getLogger(__name__)
 
+INFER_PROFILE, INFER_COLUMNS = "NL10_A0.5", ("D_e1", "E_e1")
+"""The inference rows fit the FE's strains of this profile (``pennate infer``'s example)."""
+
 PRECISION_PROFILES = (TIMED_PROFILE, "NL10_A1.0", "random:seed=3")
 """Where single precision is measured against double."""
 
@@ -53,8 +58,10 @@ class Table:
     def __init__(self):
         print(f"\n{'':<58} {'wall (s)':>10} {'FE / this':>10}  target", flush=True)
 
-    def row(self, label: str, wall: float, ratio: float, target: str = "") -> None:
-        print(f"{label:<58} {wall:>10.3f} {ratio:>10.1f}  {target}", flush=True)
+    def row(self, label: str, wall: float, ratio: float | None, target: str = "") -> None:
+        """``ratio`` None: a row that is not a stand-in for an FE run (no ratio)."""
+        r = "" if ratio is None else f"{ratio:.1f}"
+        print(f"{label:<58} {wall:>10.3f} {r:>10}  {target}", flush=True)
 
 
 def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
@@ -83,8 +90,13 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
     table.row(f"reduced, slowest validation history ({slow})", walls[slow],
               fe_s / walls[slow], ">= 25")
     res.update(_batch(model, batch, fe_s, table))
+    data = out / "fe" / INFER_PROFILE / "timeseries.csv"
+    if data.is_file():  # the main job's FE results: what a scan would measure
+        res.update(_infer(model, data, repeat, table))
+    else:
+        log.info(f"no {data}: the inference rows need the main job's FE results")
     if cli:
-        res.update(_processes(path, out, fe_s, table))
+        res.update(_processes(path, out, fe_s, table, data if data.is_file() else None))
     res["costs"] = step_costs(model, name)
     print_costs(res["costs"], fe_s, rom_s)
     res["precision"] = compare_precision(model, PRECISION_PROFILES)
@@ -124,7 +136,23 @@ def _batch(model, n: int, fe_s: float, table: Table) -> dict:
     return {"batch": n, "batch_s": wall, "batch_converged": ok}
 
 
-def _processes(path: Path, out: Path, fe_s: float, table: Table) -> dict:
+def _infer(model, data: Path, repeat: int, table: Table) -> dict:
+    """One force inference (:class:`~rom.inference.force.ForceInference`, noise estimated as
+    ``pennate infer`` does) from the FE's strains in ``data``, after its compilation."""
+    from fullfe.muscle.history import History
+    from rom.inference.force import ForceInference
+    from rom.inference.measurements import Measurements
+
+    m = Measurements.from_history(History.from_csv(data), INFER_COLUMNS)
+    ForceInference(model).fit(m)  # compiles the solve and both bases' Jacobians
+    wall = best_wall(lambda: ForceInference(model).fit(m), repeat)
+    table.row(f"one `pennate infer` fit ({', '.join(INFER_COLUMNS)} of {INFER_PROFILE})", wall,
+              None, "<= 3 s")
+    return {"infer_s": wall}
+
+
+def _processes(path: Path, out: Path, fe_s: float, table: Table,
+               data: Path | None = None) -> dict:
     first = [sys.executable, "-c", FIRST_CALL.format(path=str(path), name=TIMED_PROFILE)]
     _process(first)  # the compiled program into the cache
     first_s = _process(first)
@@ -140,7 +168,18 @@ def _processes(path: Path, out: Path, fe_s: float, table: Table) -> dict:
     served_s = _served_query(cmd)
     table.row("`pennate query`, a new process, `pennate serve` resident", served_s,
               fe_s / served_s, f"<= {min(3.0, fe_s / 2):.1f} s")
-    return {"first_call_s": first_s, "cli_s": cli_s, "served_s": served_s}
+    res = {"first_call_s": first_s, "cli_s": cli_s, "served_s": served_s}
+    if data is not None:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            infer = [sys.executable, "-m", "analysis.cli", "infer", "--data", str(data),
+                     "--columns", ",".join(INFER_COLUMNS), "--rom", str(path), "--out", tmp]
+            _process(infer)  # the exported programs into the cache
+            res["infer_cli_s"] = _process(infer)
+        table.row("`pennate infer` in a new process (start, load, fit, files)",
+                  res["infer_cli_s"], None)
+    return res
 
 
 def _served_query(cmd: list[str]) -> float:

@@ -51,7 +51,7 @@ from scipy.optimize import least_squares
 
 from rom.estimate.indicator import vector
 from rom.inference.measurements import NOMINAL_NOISE, Measurements, kind, sigmas
-from rom.reduced.differentiable import OUTPUTS, series_jacobian
+from rom.reduced.differentiable import OUTPUTS
 from rom.reduced.model import ReducedModel, ReducedSolution, roi_weights
 
 log = logging.getLogger(__name__)
@@ -169,6 +169,7 @@ class ForceInference:
         self.D = second_differences(k)[:, 1:]
         self._W, self._N = jnp.asarray(roi_weights(model)), jnp.asarray(model.N)
         self._solved: dict[bytes, ReducedSolution] = {}
+        self._series: dict[bytes, np.ndarray] = {}  # the last Jacobian, by its coefficients
 
     def solve(self, theta: np.ndarray) -> ReducedSolution:
         """The robust reduced solve of coefficients ``theta`` (the last few kept)."""
@@ -177,8 +178,18 @@ class ForceInference:
             if len(self._solved) > 8:
                 self._solved.clear()
             a = np.clip(self.B @ theta, 0.0, 1.0)  # round-off of the partition of unity
-            self._solved[key] = self.model.solve(a)
+            self._solved[key] = self.model.solve_exported(a)
         return self._solved[key]
+
+    def _series_jacobian(self, B, theta, Q, columns) -> np.ndarray:
+        """(nt, 1 + c, k): the model's
+        :meth:`~rom.reduced.model.ReducedModel.series_jacobian`, its force and ``columns``, at
+        basis ``B``, coefficients ``theta`` and converged coordinates ``Q``."""
+        key = np.asarray(theta, dtype=float).tobytes()
+        if key not in self._series:  # the optimiser's last Jacobian is the estimate's
+            self._series.clear()
+            self._series[key] = self.model.series_jacobian(B, theta, Q, self._W, self._N)
+        return self._series[key][:, [OUTPUTS.index(c) for c in ("force", *columns)], :]
 
     def jacobian(self, theta: np.ndarray, columns) -> np.ndarray:
         """(nt, 1 + c, k): the derivative of the force and of ``columns`` on the model's grid
@@ -186,10 +197,7 @@ class ForceInference:
         sol = self.solve(theta)
         if not sol.all_converged:
             raise ValueError("the reduced model did not converge for this activation")
-        J = series_jacobian(self.model.op, jnp.asarray(self.model.times), jnp.asarray(self.B),
-                            jnp.asarray(theta, dtype=float), jnp.asarray(sol.q), self._W,
-                            self._N)
-        return np.asarray(J)[:, [OUTPUTS.index(c) for c in ("force", *columns)], :]
+        return self._series_jacobian(self.B, theta, sol.q, columns)
 
     def fit(self, data: Measurements, noise: dict[str, float] | None = None,
             theta0: np.ndarray | None = None) -> Inference:
@@ -264,10 +272,7 @@ class ForceInference:
         sol = self.solve(theta)
         if not sol.all_converged:
             return np.full(self.model.times.size, np.inf)
-        J = np.asarray(series_jacobian(self.model.op, jnp.asarray(self.model.times),
-                                       jnp.asarray(Bf), jnp.asarray(theta_f),
-                                       jnp.asarray(sol.q), self._W, self._N))
-        J = J[:, [OUTPUTS.index(c) for c in ("force", *data.columns)], :]
+        J = self._series_jacobian(Bf, theta_f, sol.q, data.columns)
         Jw = (np.einsum("dn,nck->dck", P, J[:, 1:, :]) / sd[None, :, None]).reshape(-1,
                                                                                    theta_f.size)
         h = sol.history

@@ -70,6 +70,7 @@ class ReducedModel:
         self.roi_points = tuple(np.asarray(x) for x in roi_points)  # (belly element, point)
         self.N, self.control, self.reductor = np.asarray(N), control, reductor
         self._exported = False  # the exported solve, loaded on first use (solve_exported)
+        self._jacobians: dict = {}  # the exported Jacobians by basis size (series_jacobian)
         self._roi_weights = None  # (n_RoI, m), on first use (roi_outputs)
 
     @property
@@ -134,6 +135,24 @@ class ReducedModel:
         t0 = time.perf_counter()
         out = jax.tree.map(np.asarray, fn(jnp.asarray(a)))
         return self._finish(out, a, time.perf_counter() - t0)
+
+    def series_jacobian(self, B, theta, Q, W, N) -> np.ndarray:
+        """:func:`rom.reduced.differentiable.series_jacobian` of this model (the force
+        inference's): through the program exported to the compilation cache folder
+        (:mod:`rom.reduced.export`; a new process does not trace it again), loaded once per
+        basis size; without a cache folder, the jitted function."""
+        x = tuple(jnp.asarray(v, dtype=float) for v in (B, theta, Q, W, N))
+        k = int(x[1].shape[0])
+        if k not in self._jacobians:
+            from rom.reduced.export import exported_jacobian
+
+            fn = exported_jacobian(self, *x)
+            self._jacobians[k] = None if fn is None else jax.jit(fn)
+        if self._jacobians[k] is None:
+            from rom.reduced.differentiable import series_jacobian
+
+            return np.asarray(series_jacobian(self.op, jnp.asarray(self.times), *x))
+        return np.asarray(self._jacobians[k](*x))
 
     def solve_many(self, mus, vectorize: bool | None = None, workers: int | None = None,
                    done=None) -> list[ReducedSolution]:

@@ -4,6 +4,7 @@ coverage in a noisy ensemble, the command and its files."""
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,6 +86,31 @@ def test_the_implicit_derivative_matches_finite_differences(trained):
         for i, c in enumerate(("force", *cols)):
             fd = (hu[c] - hd[c]) / (2 * eps)
             assert np.max(np.abs(J[:, i, j] - fd)) <= 1e-4 * np.max(np.abs(fd)) + 1e-10, (c, j)
+
+
+def test_a_new_process_reads_the_exported_jacobian_instead_of_tracing_it(trained,
+                                                                         monkeypatch):
+    """The inference's programs are exported to the compilation cache folder
+    (rom/reduced/export.py; tracing the Jacobian took 12-16 s per basis size on the default
+    model) and read back by a later inference without tracing, with the same values. (That
+    they are the implicit derivative: the finite-difference test above, which runs them.)"""
+    import jax
+    from jax import export
+
+    from rom.inference.force import ForceInference
+    from rom.reduced.export import export_key
+
+    model = _model(trained)
+    inf = ForceInference(model)
+    theta = np.linspace(0.1, 0.6, inf.B.shape[1])
+    J = inf.jacobian(theta, ("D_e1",))
+    folder = Path(jax.config.jax_compilation_cache_dir) / "exports"
+    made = sorted(folder.glob(f"{export_key(model)}-*.jaxexport"))
+    assert len(made) >= 2  # the solve and this basis's Jacobian
+    monkeypatch.setattr(export, "export", lambda *a, **k: pytest.fail("traced again"))
+    again = ForceInference(_model(trained))  # as a new process: a new model object
+    assert np.array_equal(again.jacobian(theta, ("D_e1",)), J)
+    assert sorted(folder.glob(f"{export_key(model)}-*.jaxexport")) == made
 
 
 def test_noise_free_fe_strains_recover_the_held_out_force(trained):
