@@ -212,8 +212,10 @@ def _verify_step(session: Session, start: bool, current: dict | None) -> tuple:
         session.close()  # its process and folder too
         return True, html.Div(f"FE failed: {st.get('error')}", className="error"), None
     fe = job.history()
-    reduced = session.entry(job.key)  # a reduced answer to a length history is verified
-    if job.length is not None and reduced is None:  # else the FE's answer is the answer
+    reduced = session.entry(job.key)  # a trusted reduced answer to a length history is
+    # verified; else (none, or one not trusted: the FE was started to answer) the FE's is the
+    # answer, kept (an untrusted one verified instead started the FE again at the next poll)
+    if job.length is not None and (reduced is None or distrust(reduced.solution) is not None):
         took = time.perf_counter() - job.started
         session.keep_fe_answer(FEAnswer(job.key, job.profile, job.length, fe,
                                         job.length_columns(), took))

@@ -99,11 +99,11 @@ def _strains(Fb, xp=np) -> dict[str, np.ndarray]:
     return {"e1": e1, "e3": e3, "gmax": 0.5 * (e1 - e3), "evol": hi + lo}
 
 
-def element_means(qp: dict[str, np.ndarray], wdet: np.ndarray) -> dict[str, np.ndarray]:
+def element_means(qp: dict[str, np.ndarray], wdet: np.ndarray, xp=np) -> dict[str, np.ndarray]:
     """Quadrature-weighted element means of Gauss-point fields (..., n_elem, q) -> (...,
-    n_elem), ``wdet`` (n_elem, q)."""
+    n_elem), ``wdet`` (n_elem, q); ``xp``: the array namespace, as :func:`point_quantities`'s."""
     w = wdet / wdet.sum(axis=1, keepdims=True)
-    return {k: np.sum(v * w, axis=-1) for k, v in qp.items()}
+    return {k: xp.sum(v * w, axis=-1) for k, v in qp.items()}
 
 
 @dataclass

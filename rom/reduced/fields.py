@@ -14,6 +14,8 @@ to the time asked for: the replay always starts at the first time.
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -56,6 +58,16 @@ def _replay(material, u_e, dNdX, wdet, state0, dts, a):
 
     _, rest = jax.lax.scan(step, state0, (u_e[1:], dts[1:], a[1:]))
     return tuple(jnp.concatenate([f[None], r]) for f, r in zip(first, rest, strict=True))
+
+
+@partial(jax.jit, static_argnames="quantities")
+def _means(fields, N, wdet, quantities: tuple[str, ...]) -> dict:
+    """The element means (nt, ne) of ``quantities`` from :func:`_replay`'s Gauss-point
+    fields, as the FE's recorder takes them (:func:`~fullfe.muscle.outputs.point_quantities`
+    and :func:`~fullfe.muscle.outputs.element_means`, here in JAX: only what is asked is
+    computed)."""
+    qp = point_quantities(*fields, N, xp=jnp)
+    return element_means({q: qp[q] for q in quantities}, wdet, xp=jnp)
 
 
 def element_fields(fom: MuscleModel, u_hist: np.ndarray, activation: np.ndarray,
@@ -109,10 +121,9 @@ def element_fields(fom: MuscleModel, u_hist: np.ndarray, activation: np.ndarray,
         u_e = u.reshape(t.size, -1, 2)[:, fom.mesh.t[:, grp.elements].T]  # (nt, ne, 4, 2)
         fields = _replay(grp.material, jnp.asarray(u_e), *asm.geo[g],
                          asm.init_states(u[0])[g], jnp.asarray(dts), jnp.asarray(a))
-        qp = point_quantities(*(np.asarray(f) for f in fields), N)
-        wdet = np.tile(asm.wdet[grp.elements], (t.size, 1))  # times x elements flattened
-        means = element_means({q: qp[q].reshape(wdet.shape) for q in quantities}, wdet)
+        means = _means(fields, jnp.asarray(N), jnp.asarray(asm.wdet[grp.elements]),
+                       tuple(quantities))
         for q in quantities:
             if q not in BELLY_ONLY or grp.name == "belly":
-                out[q][:n_ok, grp.elements] = means[q].reshape(t.size, -1)[:n_ok]
+                out[q][:n_ok, grp.elements] = np.asarray(means[q])[:n_ok]
     return out

@@ -398,6 +398,36 @@ def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatc
     assert session.job is None and not started[1].alive and not started[1].folder.exists()
 
 
+def test_an_untrusted_reduced_length_answer_gives_way_to_the_fes(session, monkeypatch):
+    """A reduced model of length histories whose answer is not trusted: the FE runs in the
+    background, and once it is done its answer is kept as the contraction's answer (the
+    untrusted one was once "verified" instead, and the next poll started the FE again, for
+    ever)."""
+    import dataclasses
+
+    import analysis.explore.app as app
+    from fullfe.muscle.lengths import get_length
+
+    args, spec = controls(source="preset"), "sine:amp=0.03,f=1"
+    out = update_views(session, *args, None, None, spec)
+    current = out["current"]
+    assert "the FE is running" in str(out["badge"]) and session.job.key == current["key"]
+    iso = session.solve(get_profile("NL10_A0.5"))  # stands in for the untrusted answer
+    session.cache[current["key"]] = dataclasses.replace(
+        iso, key=current["key"], length=get_length(spec, session.duration))
+    monkeypatch.setattr(app, "distrust", lambda sol: "outside its envelope (this test)")
+    t0 = time.time()
+    while True:
+        disabled, status, fe = verify_step(session, False, current)
+        if disabled or time.time() - t0 > 240:
+            break
+        time.sleep(0.5)
+    assert disabled and fe is not None and fe["key"] == current["key"], str(status)
+    assert session.fe_answer(current["key"]) is not None and session.job is None
+    again = update_views(session, *args, None, fe, spec)
+    assert "FE answer" in str(again["badge"]) and session.job is None  # not started again
+
+
 def test_a_length_history_is_answered_by_the_fe_with_its_work_loop(session):
     """The Contraction box: without a reduced model of length histories beside the main one
     a length history has no reduced answer, so the FE runs in the background (the
