@@ -398,6 +398,19 @@ def test_concurrent_verifications_leave_no_process_or_folder(session, monkeypatc
     assert session.job is None and not started[1].alive and not started[1].folder.exists()
 
 
+def _fe_answer(session, current: dict) -> dict:
+    """Poll the background FE of a contraction (``current``) until it is done (240 s at
+    most); its overlay data, checked to be that contraction's."""
+    t0 = time.time()
+    while True:
+        disabled, status, fe = verify_step(session, False, current)
+        if disabled or time.time() - t0 > 240:
+            break
+        time.sleep(0.5)
+    assert disabled and fe is not None and fe["key"] == current["key"], str(status)
+    return fe
+
+
 def test_an_untrusted_reduced_length_answer_gives_way_to_the_fes(session, monkeypatch):
     """A reduced model of length histories whose answer is not trusted: the FE runs in the
     background, and once it is done its answer is kept as the contraction's answer (the
@@ -416,13 +429,7 @@ def test_an_untrusted_reduced_length_answer_gives_way_to_the_fes(session, monkey
     session.cache[current["key"]] = dataclasses.replace(
         iso, key=current["key"], length=get_length(spec, session.duration))
     monkeypatch.setattr(app, "distrust", lambda sol: "outside its envelope (this test)")
-    t0 = time.time()
-    while True:
-        disabled, status, fe = verify_step(session, False, current)
-        if disabled or time.time() - t0 > 240:
-            break
-        time.sleep(0.5)
-    assert disabled and fe is not None and fe["key"] == current["key"], str(status)
+    fe = _fe_answer(session, current)
     assert session.fe_answer(current["key"]) is not None and session.job is None
     again = update_views(session, *args, None, fe, spec)
     assert "FE answer" in str(again["badge"]) and session.job is None  # not started again
@@ -444,13 +451,7 @@ def test_a_length_history_is_answered_by_the_fe_with_its_work_loop(session):
     assert out["error"] == "" and out["poll"] is False and "time_fig" not in out
     assert "the FE is running" in str(out["badge"])
     current = out["current"]
-    t0 = time.time()
-    while True:
-        disabled, status, fe = verify_step(session, False, current)
-        if disabled or time.time() - t0 > 240:
-            break
-        time.sleep(0.5)
-    assert disabled and fe is not None and fe["key"] == current["key"], str(status)
+    fe = _fe_answer(session, current)
     out = update_views(session, *args, None, fe, spec)
     assert "FE answer" in str(out["badge"]) and "no reduced model of length histories" in str(
         out["badge"])
