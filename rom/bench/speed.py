@@ -90,13 +90,14 @@ def bench_rom(fom: MuscleModel, out: Path, batch: int = 1000, repeat: int = 3,
     table.row(f"reduced, slowest validation history ({slow})", walls[slow],
               fe_s / walls[slow], ">= 25")
     res.update(_batch(model, batch, fe_s, table))
-    data = out / "fe" / INFER_PROFILE / "timeseries.csv"
-    if data.is_file():  # the main job's FE results: what a scan would measure
+    data = out / "fe" / INFER_PROFILE / "timeseries.csv"  # the main job's: what a scan measures
+    if data.is_file():
         res.update(_infer(model, data, repeat, table))
     else:
         log.info(f"no {data}: the inference rows need the main job's FE results")
+        data = None
     if cli:
-        res.update(_processes(path, out, fe_s, table, data if data.is_file() else None))
+        res.update(_processes(path, out, fe_s, table, data))
     res["costs"] = step_costs(model, name)
     print_costs(res["costs"], fe_s, rom_s)
     res["precision"] = compare_precision(model, PRECISION_PROFILES)

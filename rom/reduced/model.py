@@ -69,8 +69,7 @@ class ReducedModel:
         self.op, self.times, self.sampler = op, np.asarray(times, dtype=float), sampler
         self.roi_points = tuple(np.asarray(x) for x in roi_points)  # (belly element, point)
         self.N, self.control, self.reductor = np.asarray(N), control, reductor
-        self._exported = False  # the exported solve, loaded on first use (solve_exported)
-        self._jacobians: dict = {}  # the exported Jacobians by basis size (series_jacobian)
+        self._programs: dict = {}  # exported programs loaded (jitted; None: no cache folder)
         self._roi_weights = None  # (n_RoI, m), on first use (roi_outputs)
 
     @property
@@ -125,10 +124,7 @@ class ReducedModel:
         back to :meth:`solve` without a cache folder."""
         from rom.reduced.export import exported_solve
 
-        if self._exported is False:  # loaded once per model: later calls reuse it
-            fn = exported_solve(self)
-            self._exported = None if fn is None else jax.jit(fn)
-        fn = self._exported
+        fn = self._program("solve", lambda: exported_solve(self))
         if fn is None:
             return self.solve(mu)
         a = activation_history(mu, self.times)
@@ -141,18 +137,24 @@ class ReducedModel:
         inference's): through the program exported to the compilation cache folder
         (:mod:`rom.reduced.export`; a new process does not trace it again), loaded once per
         basis size; without a cache folder, the jitted function."""
-        x = tuple(jnp.asarray(v, dtype=float) for v in (B, theta, Q, W, N))
-        k = int(x[1].shape[0])
-        if k not in self._jacobians:
-            from rom.reduced.export import exported_jacobian
+        from rom.reduced.export import exported_jacobian
 
-            fn = exported_jacobian(self, *x)
-            self._jacobians[k] = None if fn is None else jax.jit(fn)
-        if self._jacobians[k] is None:
+        x = tuple(jnp.asarray(v, dtype=float) for v in (B, theta, Q, W, N))
+        fn = self._program(("series_jacobian", x[1].shape[0]),
+                           lambda: exported_jacobian(self, *x))
+        if fn is None:
             from rom.reduced.differentiable import series_jacobian
 
             return np.asarray(series_jacobian(self.op, jnp.asarray(self.times), *x))
-        return np.asarray(self._jacobians[k](*x))
+        return np.asarray(fn(*x))
+
+    def _program(self, key, load):
+        """The exported program ``key``, jitted, loaded by ``load()`` on first use (once per
+        model: later calls reuse it); None without a cache folder."""
+        if key not in self._programs:
+            fn = load()
+            self._programs[key] = None if fn is None else jax.jit(fn)
+        return self._programs[key]
 
     def solve_many(self, mus, vectorize: bool | None = None, workers: int | None = None,
                    done=None) -> list[ReducedSolution]:
