@@ -106,7 +106,8 @@ def predict(c: Carry, t, a, ctl: NewtonControl):
     candidate's guess of q with its validity (:meth:`Carry.advanced` keeps their errors)."""
     W, valid = predictor.weights(c.past, c.a, c.t, a, t)
     P = predictor.extrapolate(W, c.q, c.past.q)
-    i = predictor.choose(valid, c.past.record, ctl.predictor)
+    miss = jnp.abs(predictor.extrapolate(W, c.a, c.past.a) - a)
+    i = predictor.choose(valid, c.past.record, ctl.predictor, miss, a - c.a)
     L = predictor.pick(predictor.extrapolate(W, c.L, c.past.L), i, c.L)
     return predictor.pick(P, i, c.q), L, (P, valid)
 

@@ -9,7 +9,8 @@ Every candidate interpolates the last :math:`k + 1` accepted points exactly, in 
   second-order extrapolation);
 - ``act2``: :math:`\delta q = A\,\delta a + B\,\delta t`, which follows the activation when it
   turns or holds;
-- ``a3``: that, with :math:`\delta a^2`; ``a4``: with :math:`\delta a^2` and :math:`\delta t^2`.
+- ``a3``: that, with :math:`\delta a^2`; ``a4``: with :math:`\delta a^2` and :math:`\delta t^2`;
+- ``t0``: the latest point itself (degree 0).
 
 A candidate is a set of weights :math:`w` (one per past point) with the guess
 :math:`x_0 + \sum_j w_j (x_j - x_0)`, so that the grip's :math:`\Delta L` is extrapolated with
@@ -24,7 +25,15 @@ Which candidate, by ``NewtonControl.predictor``:
 - ``'time'``: ``t2``, else ``t1``;
 - ``'adaptive'``: the valid candidate that predicted the last step best (each valid
   candidate's error at the accepted solution of the step before is kept, :attr:`Past.record`);
-  while none has a record, as ``'activation'``.
+  while none has a record, as ``'activation'``. Except at an edge of the activation: where
+  that candidate, or the linear extrapolation in time, extrapolates the activation itself
+  (the same weights on the past activations) off the new one by more than :data:`KINK` of
+  the step's activation increment, the step starts from the polynomial in time that
+  extrapolates the activation best, the higher degree on a tie (the full model's rule,
+  :meth:`fullfe.fem.quasistatic.QuasiStatic._guess_rate`), the latest point among them. At
+  the end of a release (the activation falling to zero, then held there) the record's
+  candidate follows the release's motion past its end, and Newton from it diverged (counted
+  in ``rom/ROM.md``, Speed).
 
 With no valid candidate (the start, the step after it) the guess is the latest point.
 """
@@ -37,14 +46,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-CANDIDATES = ("t1", "t2", "act2", "t3", "a3", "t4", "a4")
+CANDIDATES = ("t1", "t2", "act2", "t3", "a3", "t4", "a4", "t0")
 """The extrapolations (module docstring), in the order of :func:`features`."""
 
-POINTS = np.array([2, 3, 3, 4, 4, 5, 5])
+POINTS = np.array([2, 3, 3, 4, 4, 5, 5, 1])
 """The accepted points each candidate interpolates, the latest included."""
 
 DEPTH = 4
 """Points kept before the latest one: as many as the highest-order candidate needs."""
+
+KINK = 0.5
+"""An edge of the activation: a candidate's extrapolation of the activation misses the new one
+by more than this fraction of the step's activation increment (module docstring)."""
+
+TIMES = tuple(sorted((i for i, c in enumerate(CANDIDATES) if c.startswith("t")),
+                     key=lambda i: -int(CANDIDATES[i][1:])))
+"""The polynomials in time, highest degree first (the order of the edge's tie-break)."""
 
 LIMIT = 1e3
 """The largest :math:`\\sum_j|w_j|` of a valid candidate."""
@@ -85,7 +102,8 @@ def features(da, dt):
     (zeros past a candidate's own number)."""
     z = jnp.zeros_like(dt)
     rows = [(dt, z, z, z), (dt, dt ** 2, z, z), (da, dt, z, z), (dt, dt ** 2, dt ** 3, z),
-            (da, dt, da ** 2, z), (dt, dt ** 2, dt ** 3, dt ** 4), (da, dt, da ** 2, dt ** 2)]
+            (da, dt, da ** 2, z), (dt, dt ** 2, dt ** 3, dt ** 4), (da, dt, da ** 2, dt ** 2),
+            (z, z, z, z)]
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
@@ -120,16 +138,33 @@ def extrapolate(W, x0, past_x):
     return x0 + jnp.tensordot(W, past_x - x0, axes=1)
 
 
-def choose(valid, record, predictor: str):
-    """The candidate's index, or -1 (the latest point: no valid candidate)."""
-    order = [CANDIDATES.index(c) for c in _PREFERENCE.get(predictor, _PREFERENCE["activation"])]
-    fallback = jnp.array(-1)
+def _first_valid(valid, order):
+    out = jnp.array(-1)
     for i in reversed(order):
-        fallback = jnp.where(valid[i], i, fallback)
+        out = jnp.where(valid[i], i, out)
+    return out
+
+
+def choose(valid, record, predictor: str, miss=None, da=None):
+    """The candidate's index, or -1 (the latest point: no valid candidate). ``miss``: each
+    candidate's error in extrapolating the activation to the new step, ``da``: the step's
+    activation increment; with both, ``'adaptive'`` follows the activation's edges (module
+    docstring)."""
+    order = [CANDIDATES.index(c) for c in _PREFERENCE.get(predictor, _PREFERENCE["activation"])]
+    fallback = _first_valid(valid, order)
     if predictor != "adaptive":
         return fallback
     score = jnp.where(valid, record, jnp.inf)
-    return jnp.where(jnp.isfinite(jnp.min(score)), jnp.argmin(score), fallback)
+    best = jnp.where(jnp.isfinite(jnp.min(score)), jnp.argmin(score), fallback)
+    if miss is None:
+        return best
+    tol = KINK * jnp.abs(da) + 1e-9  # an absolute floor: the activation's round-off
+    t1 = CANDIDATES.index("t1")
+    edge = (valid[t1] & (miss[t1] > tol)) | ((best >= 0) & (miss[jnp.maximum(best, 0)] > tol))
+    times = jnp.asarray(TIMES)
+    m = jnp.where(valid[times], miss[times], jnp.inf)
+    least = _first_valid(m <= jnp.min(m) * (1 + 1e-9) + 1e-15, range(len(TIMES)))
+    return jnp.where(edge & (least >= 0), times[jnp.maximum(least, 0)], best)
 
 
 def pick(P, i, x0):

@@ -79,7 +79,7 @@ def test_candidates_need_their_points():
 
 
 def test_the_choice():
-    valid = jnp.array([True, True, False, True, False, False, False])
+    valid = jnp.array([True, True, False, True, False, False, False, True])
     none = jnp.full(len(pr.CANDIDATES), jnp.inf)
     rec = none.at[0].set(3.0).at[1].set(2.0).at[2].set(0.5).at[3].set(1.0)
     assert int(pr.choose(valid, rec, "adaptive")) == 3  # the best valid record (act2 invalid)
@@ -92,6 +92,36 @@ def test_the_choice():
     np.testing.assert_array_equal(pr.pick(P, jnp.array(-1), jnp.array([9.0, 9.0])), [9, 9])
     err = pr.record(P, valid, P[3])
     assert float(err[3]) == 0 and not np.isfinite(float(err[2]))
+
+
+def test_at_an_edge_of_the_activation_the_step_starts_from_the_time_extrapolation_of_it():
+    """The end of a release: the activation falls linearly to zero, then holds there. The
+    record's candidate (the linear extrapolation in time, which followed the release) would
+    carry the release's motion on; the activation's own extrapolation shows the edge, and the
+    step starts from the latest point, the extrapolation in time that misses it least."""
+    t = np.arange(5) * 0.01
+    a = np.array([0.3, 0.2, 0.1, 0.0, 0.0])  # the release ends at the latest point
+    past, (q0, a0, t0, _) = history(t[:-1], a[:-1], np.outer(a[:-1], C[0]))
+    W, valid = pr.weights(past, a0, t0, a[-1], t[-1])
+    miss = jnp.abs(pr.extrapolate(W, a0, past.a) - a[-1])
+    t1, t0_ = pr.CANDIDATES.index("t1"), pr.CANDIDATES.index("t0")
+    record = jnp.full(len(pr.CANDIDATES), jnp.inf).at[t1].set(0.0).at[t0_].set(1.0)
+    assert float(miss[t1]) == pytest.approx(0.1) and float(miss[t0_]) == 0.0
+    assert int(pr.choose(valid, record, "adaptive")) == t1  # without the activation's misses
+    assert int(pr.choose(valid, record, "adaptive", miss, a[-1] - a0)) == t0_
+    # through the release itself (no edge: t1 extrapolates the activation exactly) the
+    # record's choice stands
+    past, (q0, a0, t0, _) = history(t[:3], a[:3], np.outer(a[:3], C[0]))
+    W, valid = pr.weights(past, a0, t0, a[3], t[3])
+    miss = jnp.abs(pr.extrapolate(W, a0, past.a) - a[3])
+    assert int(pr.choose(valid, record, "adaptive", miss, a[3] - a0)) == t1
+    # a candidate of the record that misses the activation (t0 on a ramp) gives way too, to
+    # the time extrapolation that misses it least, the higher degree on a tie (t2 and t1 are
+    # both exact on this linear ramp)
+    record = record.at[t0_].set(-1.0)
+    assert int(pr.choose(valid, record, "adaptive")) == t0_
+    assert int(pr.choose(valid, record, "adaptive", miss, a[3] - a0)) == \
+        pr.CANDIDATES.index("t2")
 
 
 def test_the_grip_is_extrapolated_with_the_same_weights():
