@@ -201,7 +201,7 @@ def test_pk2_chain_rule_matches_autodiff_over_c(mats):
     def by_autodiff(energy, c, N):
         v = tuple(c[i] for i in range(6))
         dW = jax.grad(lambda *x: energy(*invariants(x, N)), argnums=tuple(range(6)))(*v)
-        return np.asarray(VOIGT_SCALE) * np.array(dW)
+        return jnp.asarray(VOIGT_SCALE) * jnp.stack(dW)
 
     rng = np.random.default_rng(7)
     N = jnp.asarray(np.array([0.6, 0.64, 0.48]))
@@ -211,19 +211,20 @@ def test_pk2_chain_rule_matches_autodiff_over_c(mats):
         lambda i1, i2, i4, J: matrix_vol(J, m.bulk),
         lambda i1, i2, i4, J: tendon_dev(i1, t.c),
         lambda i1, i2, i4, J: tendon_vol(J, t.bulk)]
-    checked = 0
+    cs = []
     for _ in range(40):
         F = np.eye(3) + 0.25 * rng.standard_normal((3, 3))
         if np.linalg.det(F) < 0.3:
             continue
         C = F.T @ F
-        c = jnp.asarray([C[0, 0], C[1, 1], C[2, 2], C[0, 1], C[0, 2], C[1, 2]])
-        for energy in energies:
-            want = by_autodiff(energy, c, N)
-            got = np.asarray(pk2(energy, c, N))
-            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
-        checked += 1
-    assert checked > 20
+        cs.append([C[0, 0], C[1, 1], C[2, 2], C[0, 1], C[0, 2], C[1, 2]])
+    cs = jnp.asarray(np.array(cs))
+    assert cs.shape[0] > 20
+    for energy in energies:  # every state at once (jitted: eager dispatch was most of the time)
+        want = np.asarray(jax.jit(jax.vmap(lambda c, e=energy: by_autodiff(e, c, N)))(cs))
+        got = np.asarray(jax.jit(jax.vmap(lambda c, e=energy: pk2(e, c, N)))(cs))
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-12 * np.abs(w).max())
 
 
 def test_active_fibre_stress_is_along_fibre(mats):
