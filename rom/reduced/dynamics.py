@@ -197,7 +197,10 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         # the start (cold, as a retry) starts from q: the predictor has no point before it
         frozen = _frozen(op, s.states, hp)
         guess, fac0, fresh, n0, L1, guesses = _guess(op, s, h, a, frozen, ctl, length)
-        q, fac, parts, n, nt, ok = newton.robust(op, guess, frozen, load, ctl, fac0, fresh)
+        retried = ~s.retry & ~first  # a failure here is retried from the last state
+        guard = jnp.where(retried, newton.EARLY_DIVERGENCE, newton.DIVERGENCE)
+        q, fac, parts, n, nt, ok = newton.robust(op, guess, frozen, load, ctl, fac0, fresh,
+                                                 guard)
         n, nt = n + n0, nt + n0
         new_st = accept(op, s.states, parts, hp)
         nc = s.carry.advanced(q, a, s.t + h, fac, L1, guesses).substep(
@@ -209,7 +212,7 @@ def robust_step(op, c: Carry, st: States, t0, t1, activation, ctl: NewtonControl
         cuts = jnp.where(halve, s.cuts + 1, s.cuts)
         return _Sub(jnp.where(ok, s.t + h, s.t), jnp.where(halve, 0.5 * h, s.h),
                     pick(nc, s.carry), pick(new_st, s.states), s.evaluations + n,
-                    s.tangents + nt, cuts, ~ok & ~s.retry & ~first,
+                    s.tangents + nt, cuts, ~ok & retried,
                     halve & ((cuts > ctl.max_cutbacks) | first))
 
     out = jax.lax.while_loop(cond, body, init)

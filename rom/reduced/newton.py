@@ -20,7 +20,8 @@ Two variants, one step each:
   directions the iteration explores, at the cost of a rank-one product. Each iteration
   evaluates the residual alone; the convergence test is the one above, with the kept
   factors. It is damped where a trial inverts an element, has the full model's divergence
-  guard and returns ``converged = False`` instead of raising; :mod:`rom.reduced.dynamics`
+  guard (sooner on a guess whose failure is retried: :data:`EARLY_DIVERGENCE`) and returns
+  ``converged = False`` instead of raising; :mod:`rom.reduced.dynamics`
   then cuts the step back.
 - :func:`fixed`: a fixed number of full Newton evaluations, no ``while_loop`` and no
   ``cond``, so that ``vmap`` over many histories computes only what each needs; a member
@@ -39,6 +40,13 @@ from rom.reduced import operator as opr
 
 DIVERGENCE = 1e4
 """Give up (and cut back) when |R| exceeds this multiple of its smallest value in the step."""
+
+EARLY_DIVERGENCE = 1e2
+"""The same, for an attempt whose failure is retried (the predictor's guess: a retry from the
+last state follows, :func:`rom.reduced.dynamics.robust_step`). A diverging guess costs 6-25
+evaluations before it fails at :data:`DIVERGENCE`; at this multiple it fails sooner, and the
+retry, with the full guard, converges as before (counted in ``rom/ROM.md``, Speed: the same
+cut-backs, 8-22 % fewer evaluations on the slowest histories)."""
 
 RATE = 0.25
 """The chord iteration refreshes its tangent when a correction is more than this fraction of
@@ -163,10 +171,11 @@ def _evaluate(op, x, frozen, a, factors: Factors, fresh):
     return jax.lax.cond(fresh, with_tangent, without, None)
 
 
-def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
+def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh,
+           divergence=DIVERGENCE):
     """The chord iteration from ``q0`` with the tangent ``factors`` (``fresh``: evaluate a
-    tangent at ``q0`` instead). Returns ``(q, factors, parts, evaluations, tangents,
-    converged)``."""
+    tangent at ``q0`` instead), giving up where |R| exceeds ``divergence`` times its smallest
+    value. Returns ``(q, factors, parts, evaluations, tangents, converged)``."""
     it = _It(q0, jnp.array(jnp.inf, q0.dtype), factors, jnp.zeros_like(q0),
              jnp.array(0.0, q0.dtype), jnp.asarray(fresh) | (not ctl.chord),
              jnp.array(jnp.inf, q0.dtype), jnp.array(False),
@@ -212,7 +221,7 @@ def robust(op, q0, frozen, a, ctl: NewtonControl, factors: Factors, fresh):
                    tangents=c.tangents + c.fresh.astype(c.tangents.dtype), halvings=halvings,
                    done=done,
                    failed=((n >= ctl.max_iter) | (halvings > ctl.max_halvings)
-                           | (sane & (rn > DIVERGENCE * c.rmin))))
+                           | (sane & (rn > divergence * c.rmin))))
 
     # under vmap, JAX's while_loop itself leaves a member whose cond is false unchanged
     out = jax.lax.while_loop(cond, body, it)

@@ -146,6 +146,26 @@ def test_a_failed_step_is_reported_not_raised(full_rank):
     assert ok[:4].all() and not ok[4:].any()
 
 
+def test_newton_gives_up_at_its_divergence_guard(full_rank):
+    """Newton from rest to a jump of the activation to 1 diverges: it gives up where |R|
+    exceeds the guard's multiple of its smallest value, sooner at the guess's guard
+    (``EARLY_DIVERGENCE``, where a retry follows) than at the full model's."""
+    from rom.reduced import newton
+
+    _, _, red = full_rank
+    model = red.reduce(rate_lag=0.0)
+    op, ctl = model.op, model.control
+    _, st = dyn.rest(op, 0.0)
+    frozen = dyn._frozen(op, st, 0.01)
+    q0 = jnp.zeros(op.n_modes)
+    run = jax.jit(lambda guard: newton.robust(op, q0, frozen, 1.0, ctl,
+                                              newton.Factors.none(q0.size, q0.dtype), True,
+                                              guard)[3:])
+    early, full = (run(g) for g in (newton.EARLY_DIVERGENCE, newton.DIVERGENCE))
+    assert not bool(early[2]) and not bool(full[2])
+    assert 1 < int(early[0]) < int(full[0]) < ctl.max_iter  # measured 4 and 11
+
+
 def test_a_step_it_cannot_solve_is_cut_back(full_rank):
     """With Newton held to 6 evaluations, the step where the activation jumps from 0 to 1
     fails at full size; halving it converges. The halves are real shorter steps: the answer
