@@ -46,7 +46,8 @@ EARLY_DIVERGENCE = 1e2
 last state follows, :func:`rom.reduced.dynamics.robust_step`). A diverging guess costs 6-25
 evaluations before it fails at :data:`DIVERGENCE`; at this multiple it fails sooner, and the
 retry, with the full guard, converges as before (counted in ``rom/ROM.md``, Speed: the same
-cut-backs, 8-22 % fewer evaluations on the slowest histories)."""
+cut-backs, 8-18 % fewer evaluations and 11-22 % fewer tangents on the slowest
+histories)."""
 
 RATE = 0.25
 """The chord iteration refreshes its tangent when a correction is more than this fraction of
