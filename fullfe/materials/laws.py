@@ -149,6 +149,64 @@ class Muscle(eqx.Module):
             jnp.sum(self.g * gain) * state.S_vol)
         return Frozen(alpha, h_dev, h_vol, state.lam, jnp.asarray(dt, dtype=alpha.dtype))
 
+    def frozen_history(self, rest: MuscleState, parts, dt) -> Frozen:
+        r"""The :meth:`freeze` terms of every step of a history at once: what advancing the
+        state ``rest`` through the steps before each one gives, from the :meth:`parts` of
+        every step (leading axis ``nt``, then any point axes) and the steps ``dt`` (nt,).
+
+        Every recurrence of :meth:`advance` is linear, its coefficients shared by all points:
+        :math:`H^n_p = d^n_p H^{n-1}_p + \gamma^n_p\,\Delta\tilde S^n` (Eq. 13) and
+        :math:`\ell^n = (1 - c^n)\,\ell^{n-1} + c^n\lambda^n`, :math:`c^n = \Delta t_n/(\Delta
+        t_n + \varepsilon)`. So with :math:`E^{nj}_p = \prod_{k=j+1}^n d^k_p`,
+
+        .. math::
+            h^n_{dev} = \sum_{j<n}\Big(\sum_p \bar g_p E^{nj}_p\gamma^j_p\Big)\Delta\tilde
+            S^j_{dev} + \sum_p \bar g_p E^{n,-1}_p H^{-1}_p - \Big(\sum_p\bar g_p
+            \gamma^n_p\Big)\tilde S^{n-1}_{dev},
+
+        one matrix product over the steps for all points (likewise the volumetric part and
+        the lagged stretch) instead of a loop through them; equal to the loop to round-off
+        (a test holds them together). From a step whose parts are not finite on (a failed
+        solve), a point's terms are NaN, and no step before it sees it, as in the loop."""
+        S_dev, S_vol, lam = parts
+        nt = dt.shape[0]
+        # causal as the loop is: a non-finite step (a failed solve) reaches no step before it
+        bad = jnp.cumsum(~(jnp.all(jnp.isfinite(S_dev), -1) & jnp.all(jnp.isfinite(S_vol), -1)
+                           & jnp.isfinite(lam)), axis=0) > 0  # (nt, points...)
+        S_dev, S_vol = (jnp.where(bad[..., None], 0.0, x) for x in (S_dev, S_vol))
+        lam = jnp.where(bad, 1.0, lam)
+        decay, gain = prony_factors(dt[:, None], self.tau)  # (nt, terms)
+        later = jnp.arange(nt)[:, None] > jnp.arange(nt)[None, :]  # k > j
+
+        def products(f):  # (nt, nt, ...): prod_{k=j+1..n} f_k at [n, j]; 1 where n <= j
+            f = f.reshape((nt, 1) + f.shape[1:])
+            mask = later.reshape(later.shape + (1,) * (f.ndim - 2))
+            return jnp.cumprod(jnp.where(mask, f, 1.0), axis=0)
+
+        E = products(decay)  # (nt, nt, terms)
+        M = jnp.where(later, jnp.einsum("njp,jp,p->nj", E, gain, self.g), 0.0)
+        down = jnp.cumprod(decay, axis=0) * self.g  # (nt, terms): the rest state's decay
+        gamma = gain @ self.g  # (nt,)
+
+        def history(S, S0, H0):  # S (nt, ..., 6) from S0 (..., 6), H0 (..., terms, 6)
+            before = jnp.concatenate([S0[None], S[:-1]])
+            steps = (M @ (S - before).reshape(nt, -1)).reshape(S.shape)
+            rest_part = jnp.einsum("np,...pk->n...k", down, H0)
+            return steps + rest_part - gamma.reshape((nt,) + (1,) * (S.ndim - 1)) * before
+
+        c = dt / (dt + self.rate_lag)
+        A = products(1.0 - c)  # (nt, nt)
+        ell = (jnp.where(~later.T, A, 0.0) @ (c[:, None] * lam.reshape(nt, -1))).reshape(
+            lam.shape) + jnp.cumprod(1.0 - c).reshape((nt,) + (1,) * (lam.ndim - 1)) * rest.lam
+        lam_start = jnp.concatenate([rest.lam[None], ell[:-1]])
+        shape = (nt,) + (1,) * (lam.ndim - 1)
+        nan = lambda x: jnp.where(bad.reshape(bad.shape + (1,) * (x.ndim - bad.ndim)),  # noqa
+                                  jnp.nan, x)
+        return Frozen(nan(jnp.broadcast_to((1.0 + gamma).reshape(shape), lam.shape)),
+                      nan(history(S_dev, rest.S_dev, rest.H)),
+                      nan(history(S_vol, rest.S_vol, rest.L)), nan(lam_start),
+                      nan(jnp.broadcast_to(dt.reshape(shape), lam.shape)))
+
     def parts(self, c):
         """What the stress takes from ``c`` alone, whatever the history: the hyperelastic
         stresses and the fibre stretch (the parts :meth:`advance` needs)."""

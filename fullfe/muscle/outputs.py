@@ -71,15 +71,19 @@ def point_quantities(Fb, S, S_vol, N, xp=np) -> dict[str, np.ndarray]:
     out = {"p": -_trace_cauchy(Fb, S_vol, J, xp) / 3.0,
            "p_hyd": -_trace_cauchy(Fb, S, J, xp) / 3.0}
     out.update(_strains(Fb, xp))
-    out["stretch"] = xp.linalg.norm(Fb @ xp.asarray(N)[:2], axis=-1)
+    n0, n1 = N[0], N[1]
+    out["stretch"] = xp.sqrt((Fb[..., 0, 0] * n0 + Fb[..., 0, 1] * n1) ** 2
+                             + (Fb[..., 1, 0] * n0 + Fb[..., 1, 1] * n1) ** 2)
     return out
 
 
 def _trace_cauchy(Fb, S, J, xp=np):
-    S2 = xp.stack([xp.stack([S[..., 0], S[..., 3]], -1), xp.stack([S[..., 3], S[..., 1]], -1)],
-                  -2)
-    sig = Fb @ S2 @ xp.swapaxes(Fb, -1, -2)
-    return (sig[..., 0, 0] + sig[..., 1, 1] + S[..., 2]) / J
+    r""":math:`\mathrm{tr}(F S F^T)/J` in 3-D (plane strain: :math:`\sigma_{33} = S_{33}/J`),
+    the in-plane trace written out (no stack of 2x2 products)."""
+    F00, F01, F10, F11 = Fb[..., 0, 0], Fb[..., 0, 1], Fb[..., 1, 0], Fb[..., 1, 1]
+    plane = (S[..., 0] * (F00 * F00 + F10 * F10) + S[..., 1] * (F01 * F01 + F11 * F11)
+             + 2.0 * S[..., 3] * (F00 * F01 + F10 * F11))
+    return (plane + S[..., 2]) / J
 
 
 ROOT_FLOOR = 1e-30
@@ -90,10 +94,11 @@ times zero. It moves a strain by at most 1e-15."""
 
 def _strains(Fb, xp=np) -> dict[str, np.ndarray]:
     """Nominal strains of plane-strain F (out-of-plane stretch 1), closed form."""
-    b = Fb @ xp.swapaxes(Fb, -1, -2)
-    mean = 0.5 * (b[..., 0, 0] + b[..., 1, 1])
+    F00, F01, F10, F11 = Fb[..., 0, 0], Fb[..., 0, 1], Fb[..., 1, 0], Fb[..., 1, 1]
+    b00, b11, b01 = F00 * F00 + F01 * F01, F10 * F10 + F11 * F11, F00 * F10 + F01 * F11  # F F^T
+    mean = 0.5 * (b00 + b11)
     floor = 0.0 if xp is np else ROOT_FLOOR
-    rad = xp.sqrt(0.25 * (b[..., 0, 0] - b[..., 1, 1]) ** 2 + b[..., 0, 1] ** 2 + floor)
+    rad = xp.sqrt(0.25 * (b00 - b11) ** 2 + b01 ** 2 + floor)
     hi, lo = xp.sqrt(mean + rad) - 1.0, xp.sqrt(xp.maximum(mean - rad, 0.0)) - 1.0
     e1, e3 = xp.maximum(hi, 0.0), xp.minimum(lo, 0.0)
     return {"e1": e1, "e3": e3, "gmax": 0.5 * (e1 - e3), "evol": hi + lo}

@@ -14,7 +14,7 @@ import numpy as np
 
 from fullfe.muscle.history import QUANTITIES, ROI_NAMES, History, roi_column
 from fullfe.muscle.outputs import point_quantities
-from fullfe.muscle.profiles import get_profile
+from fullfe.muscle.profiles import Profile, get_profile
 from rom.estimate.envelope import beyond, length_beyond
 from rom.estimate.indicator import features, vector
 from rom.estimate.trust import ErrorEstimate
@@ -31,7 +31,9 @@ def activation_history(mu, times: np.ndarray) -> np.ndarray:
             mu.duration, times[-1] - times[0]):
         raise ValueError(f"profile '{mu.name}' is defined over {mu.duration} s but the model "
                          f"runs over {times[-1] - times[0]} s")
-    if callable(mu):
+    if isinstance(mu, Profile):  # evaluates arrays of times
+        a = np.asarray(mu(times), dtype=float)
+    elif callable(mu):
         a = np.array([float(mu(t)) for t in times])
     else:
         a = np.asarray(mu, dtype=float)

@@ -10,9 +10,11 @@ once it has every :math:`q_n` these sets are evaluated for the whole history at 
 1. :math:`f_{n,p} = f_0 + G_p q_n` for all steps in one matrix product;
 2. at every step and point, what the law takes from :math:`\bar C` alone (the hyperelastic
    stresses and the fibre stretch, ``material.parts``), vectorised over both;
-3. the internal states through the steps by the law's own update (``freeze``, ``advance``:
-   a ``lax.scan`` of elementwise work), from the rest state and the solve's start (the
-   infinitely slow first step, :data:`~fullfe.fem.quasistatic.SLOW`);
+3. every step's history terms (what ``freeze`` takes from the state that ``advance`` left),
+   from the rest state and the solve's start (the infinitely slow first step,
+   :data:`~fullfe.fem.quasistatic.SLOW`), by the law's closed form of its linear recurrences
+   (``material.frozen_history``: one matrix product over the steps instead of a loop
+   through them);
 4. the stresses from those parts and states (``material.stress_parts``), the point forces,
    and the force, the RoI fields and the indicator's residual (one matrix product).
 
@@ -60,19 +62,7 @@ def point_history(material, pts: opr.Points, Q, a, h, dL=None):
             lambda x: material.stress_frozen(x, (), an))(Cn))(C, a)
     else:
         parts = _TWICE(material.parts)(C)
-        # the scan with the points on the last axis: 7.9 -> 4.8 ms for the indicator's 251
-        # belly points over 117 rows (XLA vectorises along the points there)
-        advance = jax.vmap(material.advance, in_axes=(-1, -1, None), out_axes=-1)
-        freeze = jax.vmap(material.freeze, in_axes=(-1, None), out_axes=-1)
-
-        def step(states, x):
-            p, hn = x
-            return advance(states, p, hn), freeze(states, hn)
-
-        last = lambda x, axis: jnp.moveaxis(x, axis, -1)  # noqa: E731
-        _, frozen = jax.lax.scan(step, jax.tree.map(lambda x: last(x, 0), rest),
-                                 (jax.tree.map(lambda x: last(x, 1), parts), h))
-        frozen = jax.tree.map(lambda x: jnp.moveaxis(x, -1, 1), frozen)
+        frozen = material.frozen_history(rest, parts, h)  # every step's history terms at once
         S, S_vol = jax.vmap(lambda p, fz, an: jax.vmap(
             lambda pp, zz: material.stress_parts(pp, zz, an))(p, fz))(parts, frozen, a)
     d = pull(pts.weight[None, :, None] * generalised(S))[0]
@@ -109,7 +99,15 @@ def observe_through(op: opr.CubatureOperator, times, activation, Q, sub_t, sub_q
     through intermediate sub-steps at ``sub_t`` (k,) (inf: an unused slot) with coordinates
     ``sub_q`` (k, r), placed in time order among the steps (what a solve evaluates:
     :func:`rom.reduced.dynamics.observed`). The activation and ``dL`` are their samples at
-    ``times`` and linear between them at the sub-steps, as the solve's loop reads them."""
+    ``times`` and linear between them at the sub-steps, as the solve's loop reads them. A
+    solve that cut no step back evaluates the grid's rows alone (the unused slots cost a
+    seventh of the observers' time)."""
+    return jax.lax.cond(jnp.any(jnp.isfinite(sub_t)),  # no cut-back: the grid's rows alone
+                        lambda: _through(op, times, activation, Q, sub_t, sub_q, dL),
+                        lambda: observe(op, times, activation, Q, dL))
+
+
+def _through(op, times, activation, Q, sub_t, sub_q, dL):
     nt, kept = times.shape[0], sub_t.shape[0]
     t_all = jnp.concatenate([times, sub_t])
     order = jnp.argsort(t_all)  # a sub-step lies strictly inside a step: no ties

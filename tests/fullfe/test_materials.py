@@ -264,6 +264,48 @@ def test_viscous_muscle_at_constant_F_is_hyperelastic():
         assert_sigma(s, muscle_sigma(F, a=0.7)[0])
 
 
+
+@pytest.mark.parametrize("lag", [0.0, 1e-4])
+def test_frozen_history_is_the_step_by_step_update(lag):
+    """``Muscle.frozen_history`` (the closed form of the state recurrences, one product over
+    the steps) gives what ``freeze`` after ``advance`` through every earlier step gives, at
+    uneven steps from an infinitely slow first one, for a lagged and an unlagged fibre
+    rate."""
+    import equinox as eqx
+
+    from fullfe.fem.quasistatic import SLOW
+    from fullfe.materials.kinematics import to_voigt
+
+    m = eqx.tree_at(lambda x: x.rate_lag, load_materials()["muscle"], lag)
+    rng = np.random.default_rng(3)
+    nt, P = 17, 3
+    h = np.concatenate([[SLOW], rng.uniform(0.002, 0.08, nt - 1)])
+    stretch = 1.0 + np.cumsum(rng.normal(0.0, 0.03, (nt, P)), axis=0)
+    F = plane_strain_stretch(stretch.ravel(), (1.0 / stretch.ravel()) ** 0.9)
+    c = to_voigt(jnp.einsum("nki,nkj->nij", F, F)).reshape(nt, P, 6)
+    rest = jax.vmap(m.init_state)(to_voigt(jnp.tile(jnp.eye(3), (P, 1, 1))))
+    parts = jax.vmap(jax.vmap(m.parts))(c)
+    state, loop = rest, []
+    for n in range(nt):
+        loop.append(jax.vmap(m.freeze, in_axes=(0, None))(state, h[n]))
+        state = jax.vmap(m.advance, in_axes=(0, 0, None))(
+            state, jax.tree.map(lambda x, n=n: x[n], parts), h[n])
+    loop = jax.tree.map(lambda *x: np.stack(x), *loop)
+    closed = m.frozen_history(rest, parts, jnp.asarray(h))
+    for name, a, b in zip(loop._fields, loop, closed, strict=True):
+        assert np.shape(b) == np.shape(a), name
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)),
+                                   err_msg=name)
+    assert np.max(np.abs(loop.h_dev[2:])) > 1e-3  # the history terms are not trivially zero
+    # a failed step (non-finite parts at step 9 of point 1) reaches no earlier step, no
+    # other point
+    broken = m.frozen_history(rest, jax.tree.map(lambda x: x.at[9, 1].set(jnp.nan), parts),
+                              jnp.asarray(h))
+    for a, b in zip(closed, broken, strict=True):
+        np.testing.assert_array_equal(np.delete(b, 1, axis=1), np.delete(a, 1, axis=1))
+        np.testing.assert_array_equal(b[:9, 1], a[:9, 1])
+        assert np.all(np.isnan(b[9:, 1]))
+
 # ------------------------------------------------------------------------- fibre curves
 def test_force_length_curve():
     ls = np.linspace(0.2, 1.8, 321)
