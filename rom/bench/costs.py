@@ -9,9 +9,8 @@ floating-point operations and bytes accessed:
   Newton evaluation);
 - the same with the reduced tangent (the point tangents and their projection);
 - the observers (:mod:`rom.reduced.observers`): the force, RoI and indicator points over
-  the whole history, once per solve, after its loop (the grid's rows, as a solve that cut
-  no step back evaluates them; one that did also evaluates its
-  :data:`~rom.reduced.observers.SUBSTEPS` sub-step slots).
+  the whole history, once per solve, after its loop (the grid's rows and the
+  :data:`~rom.reduced.observers.SUBSTEPS` sub-step slots, as a solve evaluates them).
 
 With the solve's Newton evaluations, and of them those with a tangent, they give what the
 pieces cost in the solve. The rest of the solve's wall time is outside the pieces: the step
@@ -71,8 +70,7 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
     h = float(model.times[k] - model.times[k - 1])
     frozen = tuple(opr.freeze(m, s, h) for m, s in
                    zip(op.materials, opr.newton_states(op, q), strict=True))
-    # the observers as a solve without a cut-back evaluates them (SUBSTEPS unused slots: the
-    # grid's rows alone)
+    # the observers as a solve evaluates them: the grid's rows and SUBSTEPS (unused) slots
     times, acts = jnp.asarray(model.times), jnp.asarray(a_hist)
     unused = jnp.full(SUBSTEPS, jnp.inf), jnp.zeros((SUBSTEPS, op.n_modes))
     observed = sum(p.size for p in (*op.force, op.roi, *op.indicator))

@@ -99,15 +99,9 @@ def observe_through(op: opr.CubatureOperator, times, activation, Q, sub_t, sub_q
     through intermediate sub-steps at ``sub_t`` (k,) (inf: an unused slot) with coordinates
     ``sub_q`` (k, r), placed in time order among the steps (what a solve evaluates:
     :func:`rom.reduced.dynamics.observed`). The activation and ``dL`` are their samples at
-    ``times`` and linear between them at the sub-steps, as the solve's loop reads them. A
-    solve that cut no step back evaluates the grid's rows alone (the unused slots cost a
-    seventh of the observers' time)."""
-    return jax.lax.cond(jnp.any(jnp.isfinite(sub_t)),  # no cut-back: the grid's rows alone
-                        lambda: _through(op, times, activation, Q, sub_t, sub_q, dL),
-                        lambda: observe(op, times, activation, Q, dL))
-
-
-def _through(op, times, activation, Q, sub_t, sub_q, dL):
+    ``times`` and linear between them at the sub-steps, as the solve's loop reads them.
+    (The unused slots cost about a seventh of the observers; a ``cond`` that skips them where
+    no step was cut back cost 3-4 s more compilation of each solve: not worth it.)"""
     nt, kept = times.shape[0], sub_t.shape[0]
     t_all = jnp.concatenate([times, sub_t])
     order = jnp.argsort(t_all)  # a sub-step lies strictly inside a step: no ties
