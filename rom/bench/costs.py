@@ -93,7 +93,7 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
             "floor_ms": steps * ms["residual"] + ms[OBSERVERS]}
 
 
-OBSERVERS = "observers (force, RoI, indicator), whole history"
+OBSERVERS = "observers (force, RoI, indicator), whole history"  # and the sub-step slots
 """The cost table's row of :func:`rom.reduced.observers.observe` (once per solve)."""
 
 
