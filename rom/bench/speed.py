@@ -145,7 +145,7 @@ def _infer(model, data: Path, repeat: int, table: Table) -> dict:
     from rom.inference.measurements import Measurements
 
     m = Measurements.from_history(History.from_csv(data), INFER_COLUMNS)
-    ForceInference(model).fit(m)  # compiles the solve and both bases' Jacobians
+    ForceInference(model).fit(m)  # compiles the solve and the fit's Jacobian
     wall = best_wall(lambda: ForceInference(model).fit(m), repeat)
     table.row(f"one `pennate infer` fit ({', '.join(INFER_COLUMNS)} of {INFER_PROFILE})", wall,
               None, "<= 3 s")

@@ -185,7 +185,7 @@ class ForceInference:
         """(nt, 1 + c, k): the model's
         :meth:`~rom.reduced.model.ReducedModel.series_jacobian`, its force and ``columns``, at
         basis ``B``, coefficients ``theta`` and converged coordinates ``Q``."""
-        key = np.asarray(theta, dtype=float).tobytes()
+        key = (np.asarray(B, dtype=float).tobytes(), np.asarray(theta, dtype=float).tobytes())
         if key not in self._series:  # the optimiser's last Jacobian is the estimate's
             self._series.clear()
             self._series[key] = self.model.series_jacobian(B, theta, Q, self._W, self._N)
@@ -261,18 +261,60 @@ class ForceInference:
         return em.predict(vector(est.indicators))[1]["force"] * float(np.max(np.abs(
             sol.history.force)))
 
-    def basis_error(self, data: Measurements, P, sd, theta) -> np.ndarray:
+    def fine_basis(self):
+        """``(kf, Bf)``: the finer activation basis of :meth:`basis_error` (``2k - 3``
+        coefficients: the knot spans halved; its first, a(0) = 0, left out as in ``B``)."""
+        kf = 2 * self.settings.coefficients - 3
+        return kf, activation_basis(self.model.times, kf)[:, 1:]
+
+    def along(self, theta, directions, columns) -> np.ndarray:
+        """(nt, 1 + c, m): the derivative of the force and ``columns`` at the activation of
+        ``theta`` along activation ``directions`` (nt, m), by this basis's own program (the
+        one :meth:`jacobian` compiles): ``k - 2`` directions at a time, the activation
+        itself in the last slot at coefficient 1 (a zero-padded slot where fewer are left)."""
+        nt, m = directions.shape
+        per = self.B.shape[1] - 1
+        a, q = self.B @ theta, self.solve(theta).q
+        x = np.concatenate([np.zeros(per), [1.0]])
+        out = []
+        for i in range(0, m, per):
+            d = directions[:, i:i + per]
+            B = np.column_stack([d, np.zeros((nt, per - d.shape[1])), a])
+            out.append(self._series_jacobian(B, x, q, columns)[:, :, :d.shape[1]])
+        return np.concatenate(out, axis=2)
+
+    def fine_jacobian(self, theta, columns, J=None) -> np.ndarray:
+        r"""(nt, 1 + c, kf - 1): :meth:`jacobian` in the :meth:`fine_basis` at the activation
+        of ``theta``, from ``J`` (this basis's Jacobian there; computed when not given) and
+        the directions this basis lacks. On the grid the coarse basis's activations lie among
+        the fine one's; with :math:`J_a` the derivative in the activation samples,
+        :math:`J = J_a B`, and :math:`U` an orthonormal basis of the part of :math:`B_f`'s
+        columns outside :math:`B`'s (:math:`(I - BB^+)B_f`), :math:`J_f = J_a B_f = J B^+B_f
+        + (J_a U)\,U^TB_f`: only the columns of :math:`U` (:math:`k - 3` of them where the
+        grid resolves both bases) are differentiated (:meth:`along`: forward mode costs about
+        one pass per direction), and by the coarse basis's program, so that a fit compiles
+        one."""
+        _, Bf = self.fine_basis()
+        J = self.jacobian(theta, columns) if J is None else J
+        Bp = np.linalg.pinv(self.B)
+        u, sv, _ = np.linalg.svd(Bf - self.B @ (Bp @ Bf), full_matrices=False)
+        U = u[:, sv > 1e-10 * np.linalg.norm(Bf, 2)]  # none where the grid cannot tell them
+        J_f = J @ (Bp @ Bf)
+        if U.shape[1]:
+            J_f = J_f + self.along(theta, U, columns) @ (U.T @ Bf)
+        return J_f
+
+    def basis_error(self, data: Measurements, P, sd, theta, J=None) -> np.ndarray:
         """(nt,): the force change that one Gauss-Newton step in the finer activation basis
-        (``2k - 3`` coefficients, containing this one) makes from the estimate ``theta``, with
-        the penalty scaled so that it weighs the estimate's own activation alike."""
-        kf = 2 * self.settings.coefficients - 3  # the knot spans halved
-        Bf = activation_basis(self.model.times, kf)[:, 1:]
-        a = self.B @ theta
-        theta_f = np.linalg.lstsq(Bf, a, rcond=None)[0]  # exact: the coarse space is inside
+        (:meth:`fine_basis`, containing this one) makes from the estimate ``theta``, with
+        the penalty scaled so that it weighs the estimate's own activation alike. ``J``: the
+        estimate's own Jacobian (:meth:`jacobian` of ``data.columns``), when at hand."""
+        kf, Bf = self.fine_basis()
+        theta_f = np.linalg.lstsq(Bf, self.B @ theta, rcond=None)[0]  # exact
         sol = self.solve(theta)
         if not sol.all_converged:
             return np.full(self.model.times.size, np.inf)
-        J = self._series_jacobian(Bf, theta_f, sol.q, data.columns)
+        J = self.fine_jacobian(theta, data.columns, J)
         Jw = (np.einsum("dn,nck->dck", P, J[:, 1:, :]) / sd[None, :, None]).reshape(-1,
                                                                                    theta_f.size)
         h = sol.history
@@ -309,7 +351,7 @@ class ForceInference:
         noise = Z95 * np.sqrt(np.maximum(np.einsum("nk,kl,nl->n", G, cov, G), 0.0))
         h = sol.history
         rom = self.model_error(sol)
-        basis = self.basis_error(data, P, sd, theta)
+        basis = self.basis_error(data, P, sd, theta, J)
         half = np.sqrt(noise ** 2 + rom ** 2 + basis ** 2)
         fitted = P @ np.column_stack([h[c] for c in data.columns])
         return Inference(data, self.model.times, h.activation, h.force, h.force - half,

@@ -86,21 +86,27 @@ def cache_at(tmp_path):
     jax.config.update("jax_compilation_cache_dir", before)
 
 
-def test_a_cache_that_cannot_be_written_never_fails_the_solve(coarse_cfg, cache_at,
-                                                             monkeypatch):
+def test_a_cache_that_cannot_be_written_never_fails_the_call(cache_at, monkeypatch):
+    """The exported-program cache (rom/reduced/export.py, whose solve and inference Jacobian
+    go through ``_exported``), on a small program of its own: a folder open to others is not
+    used; a full disk leaves no file and the exported call still gives the jitted answer.
+    (That the exported solve gives the reduced model's answer: tests/rom/test_cli.py's query
+    against the FE, and tests/rom/test_infer.py.)"""
     from contextlib import contextmanager
 
     import rom.reduced.export
-    from fullfe.muscle.model import build_model
-    from rom.reduction.reductor import GalerkinReductor
+    from rom.reduced.newton import NewtonControl
 
-    fom = build_model(coarse_cfg)
-    n_free = int((~fom.problem.constrained()).sum())
-    basis = np.linalg.qr(np.random.default_rng(0).standard_normal((n_free, 3)))[0]
-    model = GalerkinReductor(fom, basis).reduce()
+    model = SimpleNamespace(op=(jnp.ones(3),), times=np.linspace(0, 1, 5),
+                            control=NewtonControl(xtol=1e-8))
+
+    def make():
+        return jax.jit(lambda a: {"force": jnp.cumsum(jnp.tanh(a)) * 2.0})
+
+    shapes = (jax.ShapeDtypeStruct((5,), jnp.float64),)
     (cache_at / "exports").mkdir(mode=0o777)
     os.chmod(cache_at / "exports", 0o777)
-    assert rom.reduced.export.exported_solve(model) is None  # a folder open to others: not used
+    assert rom.reduced.export._exported(model, "solve", make, shapes) is None  # open to others
 
     os.chmod(cache_at / "exports", 0o700)
 
@@ -110,8 +116,10 @@ def test_a_cache_that_cannot_be_written_never_fails_the_solve(coarse_cfg, cache_
         yield
 
     monkeypatch.setattr(rom.reduced.export, "atomic_path", full_disk)
-    fn = rom.reduced.export.exported_solve(model)
+    fn = rom.reduced.export._exported(model, "solve", make, shapes)
     assert fn is not None and not list((cache_at / "exports").iterdir())
-    a = jnp.asarray(np.full(model.times.shape, 0.2))
-    np.testing.assert_allclose(np.asarray(fn(a)["force"]), model.solve(np.asarray(a))
-                               .history.force, rtol=1e-10, atol=1e-14)
+    a = jnp.linspace(0.0, 1.0, 5)
+    np.testing.assert_array_equal(np.asarray(fn(a)["force"]), np.asarray(make()(a)["force"]))
+    monkeypatch.undo()  # the disk has room again: the program is kept, and read back
+    rom.reduced.export._exported(model, "solve", make, shapes)
+    assert len(list((cache_at / "exports").iterdir())) == 1

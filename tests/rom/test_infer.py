@@ -88,6 +88,29 @@ def test_the_implicit_derivative_matches_finite_differences(trained):
             assert np.max(np.abs(J[:, i, j] - fd)) <= 1e-4 * np.max(np.abs(fd)) + 1e-10, (c, j)
 
 
+def test_the_finer_bases_jacobian_from_the_missing_directions_is_its_own(trained):
+    """The basis error's Jacobian in the finer activation basis, built from the coarse one
+    and the directions it lacks (``fine_jacobian``), against that basis's Jacobian taken
+    directly (every fine coefficient differentiated). Six coefficients: on this grid of 11
+    instants the finer basis (nine) then has directions the coarse one lacks (with the
+    default twelve the grid resolves neither basis fully, and the finer adds none)."""
+    from rom.inference.force import ForceInference, InferSettings
+
+    inf = ForceInference(_model(trained), InferSettings(coefficients=6))
+    theta = np.linspace(0.1, 0.6, inf.B.shape[1])
+    cols = ("D_e1", "A_p")
+    _, Bf = inf.fine_basis()
+    J = inf.jacobian(theta, cols)
+    # along the coarse basis's own activations (two passes of four, the second padded): J
+    np.testing.assert_allclose(inf.along(theta, inf.B, cols), J, rtol=0,
+                               atol=1e-9 * np.max(np.abs(J)))
+    direct = inf.along(theta, Bf, cols)  # each fine coefficient's activation differentiated
+    built = inf.fine_jacobian(theta, cols)
+    assert np.linalg.matrix_rank(Bf) > np.linalg.matrix_rank(inf.B)  # directions to add
+    assert built.shape == direct.shape == (inf.model.times.size, 3, Bf.shape[1])
+    np.testing.assert_allclose(built, direct, rtol=0, atol=1e-9 * np.max(np.abs(direct)))
+
+
 def test_a_new_process_reads_the_exported_jacobian_instead_of_tracing_it(trained,
                                                                          monkeypatch):
     """The inference's programs are exported to the compilation cache folder
