@@ -93,8 +93,9 @@ def step_costs(model, profile, repeat: int = 30) -> dict:
             "floor_ms": steps * ms["residual"] + ms[OBSERVERS]}
 
 
-OBSERVERS = "observers (force, RoI, indicator), whole history"  # and the sub-step slots
-"""The cost table's row of :func:`rom.reduced.observers.observe` (once per solve)."""
+OBSERVERS = "observers (force, RoI, indicator), whole history"
+"""The cost table's row of :func:`rom.reduced.observers.observe` (once per solve, with the
+sub-step slots)."""
 
 
 def print_costs(c: dict, fe_s: float, solve_s: float) -> None:

@@ -45,6 +45,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import jax.numpy as jnp
 import numpy as np
@@ -263,11 +264,21 @@ class ForceInference:
         return em.predict(vector(est.indicators))[1]["force"] * float(np.max(np.abs(
             sol.history.force)))
 
+    @cached_property
     def fine_basis(self):
         """``(kf, Bf)``: the finer activation basis of :meth:`basis_error` (``2k - 3``
         coefficients: the knot spans halved; its first, a(0) = 0, left out as in ``B``)."""
         kf = 2 * self.settings.coefficients - 3
         return kf, activation_basis(self.model.times, kf)[:, 1:]
+
+    @cached_property
+    def _fine_map(self):
+        """``(B⁺B_f, U, UᵀB_f)`` of :meth:`fine_jacobian` (they depend on the bases alone)."""
+        Bf = self.fine_basis[1]
+        BpBf = np.linalg.pinv(self.B) @ Bf
+        u, sv, _ = np.linalg.svd(Bf - self.B @ BpBf, full_matrices=False)
+        U = u[:, sv > 1e-10 * np.linalg.norm(Bf, 2)]  # none where the grid cannot tell them
+        return BpBf, U, U.T @ Bf
 
     def along(self, theta, directions, columns) -> np.ndarray:
         """(nt, 1 + c, m): the derivative of the force and ``columns`` at the activation of
@@ -286,7 +297,7 @@ class ForceInference:
         return np.concatenate(out, axis=2)
 
     def fine_jacobian(self, theta, columns, J=None) -> np.ndarray:
-        r"""(nt, 1 + c, kf - 1): :meth:`jacobian` in the :meth:`fine_basis` at the activation
+        r"""(nt, 1 + c, kf - 1): :meth:`jacobian` in the :attr:`fine_basis` at the activation
         of ``theta``, from ``J`` (this basis's Jacobian there; computed when not given) and
         the directions this basis lacks. On the grid the coarse basis's activations lie among
         the fine one's; with :math:`J_a` the derivative in the activation samples,
@@ -296,22 +307,19 @@ class ForceInference:
         grid resolves both bases) are differentiated (:meth:`along`: forward mode costs about
         one pass per direction), and by the coarse basis's program, so that a fit compiles
         one."""
-        _, Bf = self.fine_basis()
         J = self.jacobian(theta, columns) if J is None else J
-        Bp = np.linalg.pinv(self.B)
-        u, sv, _ = np.linalg.svd(Bf - self.B @ (Bp @ Bf), full_matrices=False)
-        U = u[:, sv > 1e-10 * np.linalg.norm(Bf, 2)]  # none where the grid cannot tell them
-        J_f = J @ (Bp @ Bf)
+        BpBf, U, UtBf = self._fine_map
+        J_f = J @ BpBf
         if U.shape[1]:
-            J_f = J_f + self.along(theta, U, columns) @ (U.T @ Bf)
+            J_f = J_f + self.along(theta, U, columns) @ UtBf
         return J_f
 
     def basis_error(self, data: Measurements, P, sd, theta, J=None) -> np.ndarray:
         """(nt,): the force change that one Gauss-Newton step in the finer activation basis
-        (:meth:`fine_basis`, containing this one) makes from the estimate ``theta``, with
+        (:attr:`fine_basis`, containing this one) makes from the estimate ``theta``, with
         the penalty scaled so that it weighs the estimate's own activation alike. ``J``: the
         estimate's own Jacobian (:meth:`jacobian` of ``data.columns``), when at hand."""
-        kf, Bf = self.fine_basis()
+        kf, Bf = self.fine_basis
         theta_f = np.linalg.lstsq(Bf, self.B @ theta, rcond=None)[0]  # exact
         sol = self.solve(theta)
         if not sol.all_converged:

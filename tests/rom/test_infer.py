@@ -99,7 +99,7 @@ def test_the_finer_bases_jacobian_from_the_missing_directions_is_its_own(trained
     inf = ForceInference(_model(trained), InferSettings(coefficients=6))
     theta = np.linspace(0.1, 0.6, inf.B.shape[1])
     cols = ("D_e1", "A_p")
-    _, Bf = inf.fine_basis()
+    _, Bf = inf.fine_basis
     J = inf.jacobian(theta, cols)
     # along the coarse basis's own activations (two passes of four, the second padded): J
     np.testing.assert_allclose(inf.along(theta, inf.B, cols), J, rtol=0,
