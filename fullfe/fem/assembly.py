@@ -23,6 +23,13 @@ from fullfe.fem.element import (
 )
 
 
+def _loads(dt, a) -> tuple[np.float64, np.float64]:
+    """The step length and activation as NumPy scalars: a Python float is weakly typed in a
+    jitted call, a NumPy one is not, and each kind compiles the element kernels anew (the
+    equilibrium at the start passes Python floats, the steps NumPy ones)."""
+    return np.float64(dt), np.float64(a)
+
+
 class InvertedElementError(RuntimeError):
     """A Gauss point with det F <= 0 (or a non-finite residual) during assembly."""
 
@@ -107,6 +114,7 @@ class Assembler:
         """Element residuals (n_elem, 8) and tangents (n_elem, 8, 8) in group order, times the
         thickness, as host arrays: the batched element kernels, without the global scatter."""
         res, Ks = [], []
+        dt, a = _loads(dt, a)
         for g, grp in enumerate(self.groups):
             r, K, jmin = batch_residual_tangent(grp.material, self.element_u(u, g),
                                                 *self.geo[g], states[g], dt, a)
@@ -121,6 +129,7 @@ class Assembler:
         """Internal force (ndof,) alone (no tangent: cheaper), times the thickness; the same
         inversion check as :meth:`element_blocks`."""
         res = []
+        dt, a = _loads(dt, a)
         for g, grp in enumerate(self.groups):
             u_e = self.element_u(u, g)
             jmin = float(batch_min_jacobian(u_e, self.geo[g][0]))
@@ -145,6 +154,7 @@ class Assembler:
     def update_states(self, u, states, dt, a):
         """New states and, per group, (F-bar, S, S_vol) at the Gauss points at converged ``u``."""
         new, fields = [], []
+        dt, a = _loads(dt, a)
         for g, grp in enumerate(self.groups):
             s, Fb, S, S_vol = batch_state(grp.material, self.element_u(u, g), *self.geo[g],
                                           states[g], dt, a)

@@ -1,4 +1,5 @@
-"""The closed-form F-bar kinematics and the fast linear solver against their references."""
+"""The closed-form F-bar kinematics and the fast linear solver against their references; the
+element kernels compiled once per material group through a run."""
 
 import jax
 import jax.numpy as jnp
@@ -7,6 +8,7 @@ import scipy.sparse as sp
 from skfem import MeshQuad
 
 import fullfe  # noqa: F401  (float64)
+import fullfe.fem.assembly as assembly
 from fullfe.fem.assembly import quad_geometry
 from fullfe.fem.element import cbar, fbar_geometric, fbar_kinematics
 from fullfe.fem.newton import TangentSolver
@@ -42,3 +44,32 @@ def test_tangent_solver_matches_direct_and_falls_back():
     # symmetric indefinite with a zero diagonal: LU without row pivoting fails, the fallback not
     Z = sp.csr_matrix(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 2.0], [0.0, 2.0, 1.0]]))
     np.testing.assert_allclose(Z @ TangentSolver()(Z, np.ones(3)), np.ones(3), atol=1e-12)
+
+
+def test_a_run_calls_each_element_kernel_with_one_signature_per_group(coarse_cfg, monkeypatch):
+    """A jitted kernel compiles once for each signature of its arguments (shapes, dtypes and
+    weak types): the start's equilibrium and the steps must call it alike, or each element
+    kernel compiles twice in every FE process (4-5 s of a run on the default mesh)."""
+    from fullfe.muscle.model import build_model
+    from fullfe.muscle.profiles import get_profile
+    from fullfe.runs.run import run_profile
+
+    seen = {}
+
+    def spying(name):
+        kernel = getattr(assembly, name)
+
+        def spy(*args):
+            seen.setdefault(name, set()).add(
+                tuple(str(jax.typeof(x)) for x in jax.tree.leaves(args)))
+            return kernel(*args)
+        return spy
+
+    for name in ("batch_residual_tangent", "batch_residual", "batch_state"):
+        monkeypatch.setattr(assembly, name, spying(name))
+    model = build_model(coarse_cfg)
+    run_profile(model, get_profile("NL10_A0.5"))
+    groups = len(model.problem.groups())
+    assert set(seen) == {"batch_residual_tangent", "batch_residual", "batch_state"}
+    for name, signatures in seen.items():  # the groups differ in their materials' shapes
+        assert len(signatures) == groups, f"{name}: {len(signatures)} signatures, {groups} groups"
