@@ -135,10 +135,12 @@ class GalerkinReductor:
         with weight-0 copies to a multiple of ``bucket`` when given, and to ``at_least``."""
         e, q = np.nonzero(weights[grp.elements] > 0)
         el, w = grp.elements[e], weights[grp.elements[e], q]
-        if bucket and e.size:
-            pad = max((-e.size) % bucket, at_least - e.size)
-            el, q, w = (np.concatenate([x, np.repeat(x[:1], pad)]) for x in (el, q, w))
-            w[w.size - pad:] = 0.0
+        pad = max((-e.size) % bucket, at_least - e.size) if bucket else 0
+        if pad:  # copies of the first point (of the group's first, in an empty set)
+            e0, q0 = (el[:1], q[:1]) if e.size else (grp.elements[:1], np.zeros(1, int))
+            el = np.concatenate([el, np.repeat(e0, pad)])
+            q = np.concatenate([q, np.repeat(q0, pad)])
+            w = np.concatenate([w, np.zeros(pad)])
         return el, q, w
 
     def operator(self, rate_lag: float, bucket: int | None = None,
@@ -190,6 +192,15 @@ class GalerkinReductor:
         return ReducedModel(self.operator(lag, bucket, at_least), self.fom.times(),
                             self.sampler, self.roi_points(),
                             self.fom.geometry.fibre_direction(), control, self)
+
+
+def null_indicator(like: GalerkinReductor) -> tuple[np.ndarray, np.ndarray]:
+    """An error indicator with no points and zero extra modes, shaped as ``like``'s: a model
+    that is only scored (a cross-validation fold) and carries it, padded to a screened
+    model's sizes (:meth:`GalerkinReductor.operator`'s ``at_least``), has that model's
+    shapes and so shares its compiled solve. Its features are zero: it estimates nothing."""
+    extra, weights = like.indicator
+    return np.zeros_like(extra), np.zeros_like(weights)
 
 
 def point_sizes(op: CubatureOperator) -> tuple:

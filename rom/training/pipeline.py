@@ -30,7 +30,7 @@ from fullfe.runs.sweep import shutdown_pool
 from rom.estimate.errors import TARGETS, output_errors, summary
 from rom.reduced.model import require_converged
 from rom.reduction.io import load_reductor, read_meta, save_reductor
-from rom.reduction.reductor import point_sizes
+from rom.reduction.reductor import null_indicator, point_sizes
 from rom.reduction.settings import RomSettings
 from rom.reduction.snapshots import fe_snapshots, load_snapshots
 from rom.training.fit import fe_results, fit
@@ -86,10 +86,11 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) ->
     snaps = dict(zip(names, fe_results(fom, out, names), strict=True))
     path = rom_file(out)
     key = settings_key(fom, settings, settings.training)
+    screened = None  # the point-set sizes this process screened (a compiled solve) if any
     if path.is_file() and read_meta(path).get("settings_key") == key:
         log.info(f"reduced model {path} is up to date")
     else:
-        train_and_calibrate(fom, out, settings, snaps, path, key, jobs=jobs)
+        screened = train_and_calibrate(fom, out, settings, snaps, path, key, jobs=jobs)
     model = load_reductor(path, fom).reduce()
     training = read_meta(path).get("greedy", {}).get("training", list(settings.training))
     with phase("reduced model: the FE profiles predicted"):
@@ -98,7 +99,7 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) ->
         speed = _speed(out, fom, model, names, file_id(path), first)
     with phase("cross-validation"):
         cv_errors = (_cross_validate(out, fom, snaps, settings, training, model.reductor,
-                                     file_id(path)) if cv else {})
+                                     file_id(path), screened) if cv else {})
     held = [n for n in names if n not in training]
     return {"held_out_worst": _worst(errors, held), "cv_worst": _worst(cv_errors, names)
             if cv_errors else None, "speedup": speed.get("speedup"), "rom": str(path)}
@@ -120,10 +121,12 @@ def train(fom, out: Path, settings: RomSettings | None = None) -> Path:
 
 
 def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path: Path,
-                        key: str, jobs: int | None = None) -> None:
+                        key: str, jobs: int | None = None) -> tuple | None:
     """The greedy training (:func:`rom.training.greedy.greedy`), then the error model calibrated on
     its pairs and on the final model's held-out Table-4 profiles; saved to ``path``.
-    ``jobs``: processes for the greedy's FE runs (None: one per run, up to the CPUs)."""
+    ``jobs``: processes for the greedy's FE runs (None: one per run, up to the CPUs).
+    Returns the point-set sizes of its last screening (``at_least`` for a model that should
+    share that compiled solve)."""
     log.info(f"training the reduced model: greedy over the what-if families, from "
              f"{', '.join(settings.training)}")
     reductor, meta, state = greedy(fom, out, settings, [snaps[n] for n in settings.training],
@@ -139,6 +142,7 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
     save_reductor(path, reductor, settings_key=key, **meta)
     log.info(f"error model calibrated on {len(state.names)} histories the model was not "
              f"trained on; saved {path}")
+    return state.sizes if state.modes == reductor.basis.shape[1] else None
 
 
 def _predict_all(out: Path, model, snaps: dict, training: list[str], path: Path):
@@ -207,7 +211,7 @@ def compile_seconds(model, name: str, first_s: float) -> float:
 
 
 def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str],
-                    full, full_id: str) -> dict:
+                    full, full_id: str, screened: tuple | None = None) -> dict:
     """Leave-one-out over the Table-4 profiles with FE results: each predicted by a reduced
     model fitted, with the default settings, on all the other profiles and on the greedy's
     what-if histories (those of the training set that are not Table-4 profiles); the error
@@ -216,12 +220,17 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
     scored on its prediction alone. A fold's cubature picks from the points of the full
     model ``full`` (Newton's and the indicator's; ``full_id``: its file's id), its own
     weights fitted to its own training (every point where those cannot reach the
-    tolerance): its Gram over those points alone is a small part of one over every point."""
+    tolerance): its Gram over those points alone is a small part of one over every point.
+    ``screened``: the point-set sizes of the training's last screening in this process; the
+    folds then pad to them, with an indicator of weight-0 points alone
+    (:func:`~rom.reduction.reductor.null_indicator`), and run that screening's compiled
+    solve instead of compiling their own (where a fold's points fit and its basis has as
+    many modes)."""
     names = list(snaps)
     greedy_dir = fe_folder(rom_folder(out, "greedy"))
     what_if = [n for n in training if n not in snaps]
     pool = {**snaps, **{n: load_snapshots(greedy_dir / n) for n in what_if}}
-    errors, cache, sizes = {}, {}, None
+    errors, cache, sizes = {}, {}, screened
     candidates = full.weights > 0
     if full.indicator is not None:
         candidates = candidates | (full.indicator[1] > 0)
@@ -233,6 +242,8 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
             if not _up_to_date(folder, "settings_key", key):
                 reductor, meta = fit(fom, [pool[n] for n in rest], settings, quiet=True,
                                      cache=cache, indicator=False, candidates=candidates)
+                if screened is not None and full.indicator is not None:
+                    reductor.indicator = null_indicator(full)  # the screenings' shapes
                 model = reductor.reduce(bucket=BUCKET, at_least=sizes)
                 sizes = point_sizes(model.op)  # the next fold shares its compilation if it fits
                 sol = _solve(model, name)

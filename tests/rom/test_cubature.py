@@ -23,7 +23,7 @@ from rom.reduction.cubature import (
     point_forces,
 )
 from rom.reduction.nnls import _ActiveQR, _factor, greedy_nnls
-from rom.reduction.reductor import GalerkinReductor, point_sizes
+from rom.reduction.reductor import GalerkinReductor, null_indicator, point_sizes
 from rom.reduction.snapshots import fe_snapshots
 from rom.training.greedy import BUCKET, HEADROOM, GreedyState, screen_sizes
 
@@ -104,6 +104,29 @@ def test_padding_to_an_earlier_models_sizes_adds_only_weightless_points(stepped)
         frozen = tuple(opr.freeze(m, x, 0.1) for m, x in zip(op.materials, states, strict=True))
         R.append(np.asarray(opr.residual(op, q, frozen, 0.5)[0]))  # eager: no compilation
     np.testing.assert_allclose(R[1], R[0], rtol=1e-12, atol=1e-14 * np.abs(R[0]).max())
+
+
+def test_a_model_without_an_indicator_padded_to_a_screened_ones_sizes_has_its_shapes(stepped):
+    """A cross-validation fold has no error indicator; with a null one (zero extra modes, no
+    points) padded to a screened model's sizes its operator has that model's structure and
+    array shapes (what a jitted solve is compiled for), and its indicator's point sets
+    are weightless padding alone."""
+    fom = stepped[0]
+    rng = np.random.default_rng(6)
+    red = _sparse_reductor(fom, rng)
+    free = ~fom.problem.constrained()
+    spare = np.where((red.weights == 0) & (rng.random(red.weights.shape) < 0.05), red.wdet, 0.0)
+    red.indicator = (rng.standard_normal((free.sum(), 2)), spare)
+    screened = red.operator(0.0, bucket=8)
+    fold = GalerkinReductor(fom, red.basis, red.weights)  # no indicator
+    assert fold.operator(0.0, bucket=8).indicator == ()
+    fold.indicator = null_indicator(red)
+    op = fold.operator(0.0, bucket=8, at_least=point_sizes(screened))
+    assert jax.tree.structure(op) == jax.tree.structure(screened)
+    assert [jax.typeof(x) for x in jax.tree.leaves(op)] == \
+        [jax.typeof(x) for x in jax.tree.leaves(screened)]
+    assert all(p.size > 0 and not np.any(p.weight) and not np.any(p.G[..., 4:])
+               for p in op.indicator)  # weightless, and the extra modes zero
 
 
 def test_a_screening_pads_to_the_last_sizes_or_makes_room(stepped):
