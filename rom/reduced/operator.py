@@ -84,6 +84,10 @@ class CubatureOperator(eqx.Module):
     reaction); ``roi``: the RoI Gauss points of the belly group ``roi_group``;
     ``indicator[g]``: the points of an independent second cubature whose operators carry
     extra modes (the error indicator's, :mod:`rom.estimate.indicator`), or ``()`` without one.
+    ``idle``: (r,) 1 at the modes that are zero padding (the basis padded to a larger one's
+    size, so that the two share a compiled solve: their tangent rows are zero, and the
+    tangent carries 1 on their diagonal instead), 0 elsewhere; None: a model not built to
+    share a compilation (a query's).
     """
 
     materials: tuple
@@ -94,6 +98,7 @@ class CubatureOperator(eqx.Module):
     thickness: float
     roi_group: int = eqx.field(static=True)
     indicator: tuple = ()
+    idle: jax.Array | None = None
 
     @property
     def n_modes(self) -> int:
@@ -203,7 +208,10 @@ def residual_tangent(op: CubatureOperator, q, frozen, a, lift: bool = False):
             RL = RL + _project(pts, jnp.einsum("pij,pj->pi", A, pts.lift))
         parts.append(pp)
         jmin = jnp.minimum(jmin, jnp.min(jm))
-    out = (R * op.thickness, K * op.thickness)
+    K = K * op.thickness
+    if op.idle is not None:  # the padded modes decoupled: q stays 0 there
+        K = K + jnp.diag(op.idle)
+    out = (R * op.thickness, K)
     return (*out, RL * op.thickness, tuple(parts), jmin) if lift else (*out, tuple(parts),
                                                                         jmin)
 

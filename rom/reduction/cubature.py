@@ -225,29 +225,24 @@ def cubature_weights(reductor, forces: list[list[np.ndarray]], rtol: float,
     """Cubature weights (n_elements, 4) for ``reductor``'s basis from the training point
     forces (:func:`point_forces` of each history); ``exclude`` (n_elements, 4) marks points
     it may not use (an independent second rule); ``candidates`` (n_elements, 4) the only
-    points it may use (its Gram over those alone: a fit that starts from another fit's
-    points). Returns ``(weights, info)``; ``info``: ``points`` (the number selected),
-    ``residual`` (relative training residual), ``rtol``."""
+    points it may use (a fit that starts from another fit's points). The Gram is over the
+    points it may use alone. Returns ``(weights, info)``; ``info``: ``points`` (the number
+    selected), ``residual`` (relative training residual), ``rtol``."""
     fom = reductor.fom
+    pick = lambda mask: np.concatenate([mask[e, q] for _, _, e, q in all_points(fom)])  # noqa: E731
+    allowed = pick(np.ones(reductor.wdet.shape, bool))
     if candidates is not None:
-        allowed = np.concatenate([candidates[e, q] for _, _, e, q in all_points(fom)])
-        if exclude is not None:
-            allowed &= ~np.concatenate([exclude[e, q] for _, _, e, q in all_points(fom)])
-        keep = np.flatnonzero(allowed)
-        x, residual = np.zeros(allowed.size), 1.0  # no point at all: nothing integrated
-        if keep.size:
-            gram, rhs, bb = fit_system(fom, reductor.full_basis(), forces, keep)
-            x[keep], residual = greedy_nnls(gram, rhs, bb, rtol, max_points)
-        return _weights(reductor, x, residual, rtol)
-    gram, rhs, bb = fit_system(fom, reductor.full_basis(), forces)
+        allowed &= pick(candidates)
     if exclude is not None:
-        banned = np.concatenate([exclude[e, q] for _, _, e, q in all_points(fom)])
-        keep = np.flatnonzero(~banned)
-        x = np.zeros(rhs.size)
-        x[keep], residual = greedy_nnls(gram[np.ix_(keep, keep)], rhs[keep], bb, rtol,
-                                        max_points)
-    else:
-        x, residual = greedy_nnls(gram, rhs, bb, rtol, max_points)
+        allowed &= ~pick(exclude)
+    keep = None if allowed.all() else np.flatnonzero(allowed)  # the Gram over these alone
+    x, residual = np.zeros(allowed.size), 1.0  # no point at all: nothing integrated
+    if keep is None:
+        x, residual = greedy_nnls(*fit_system(fom, reductor.full_basis(), forces), rtol,
+                                  max_points)
+    elif keep.size:
+        x[keep], residual = greedy_nnls(*fit_system(fom, reductor.full_basis(), forces, keep),
+                                        rtol, max_points)
     return _weights(reductor, x, residual, rtol)
 
 

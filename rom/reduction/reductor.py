@@ -118,17 +118,18 @@ class GalerkinReductor:
                                           self.sampler.roi_index.values()]), axis=0)
         return pairs[:, 0], pairs[:, 1]
 
-    def _force_points(self, g: int) -> tuple[Points, np.ndarray]:
+    def _force_points(self, g: int, basis: np.ndarray | None = None
+                      ) -> tuple[Points, np.ndarray]:
         """Every point of group ``g``'s bottom-support elements (exact weights) and, per
         point, its force row :math:`h = D m` of the mask :math:`m` (1 at the element dofs
-        that are the support's y dofs)."""
+        that are the support's y dofs); on ``basis`` (None: the reductor's)."""
         elems = self.groups[g].elements
         mask = np.isin(element_dofs(self.problem.mesh)[elems], self.fom.force_dofs())
         on = elems[mask.any(axis=1)]
         e, q = np.repeat(on, 4), np.tile(np.arange(4), on.size)
         m = np.isin(element_dofs(self.problem.mesh)[e], self.fom.force_dofs()).astype(float)
         h = force_rows(m, self.dNdX[e, q], self.dN_centre[e])
-        return self.points(e, q, self.wdet[e, q]), jnp.asarray(h)
+        return self.points(e, q, self.wdet[e, q], basis), jnp.asarray(h)
 
     def _selected(self, grp, weights, bucket: int | None, at_least: int = 0):
         """The group's points of positive weight: (elements, local points, weights), padded
@@ -144,44 +145,51 @@ class GalerkinReductor:
         return el, q, w
 
     def operator(self, rate_lag: float, bucket: int | None = None,
-                 at_least: tuple | None = None) -> CubatureOperator:
+                 at_least: tuple | None = None, modes: int | None = None) -> CubatureOperator:
         """The :class:`~rom.reduced.operator.CubatureOperator` (materials with the rate lag).
         ``bucket``: pad every point set to a multiple of it with points of weight 0, so that
         models of similar size (a greedy's iterations, cross-validation folds) share one
         compilation, and to at least the sizes ``at_least`` (:func:`point_sizes` of an
-        earlier model: one that fits in them shares its compilation); a query's model is not
-        padded."""
+        earlier model: one that fits in them shares its compilation); ``modes``: pad the
+        basis with zero modes to this many (the operator's ``idle``, present wherever
+        ``modes`` is given, so that padded and unpadded models of that size share the
+        compilation too); a query's model is not padded."""
         least = at_least or ((0,) * len(self.groups), (0,) * len(self.groups))
+        r = self.basis.shape[1]
+        pad = max(0, (modes or r) - r)
+        basis = np.pad(self.basis, ((0, 0), (0, pad)))
         newton, force, masks = [], [], []
         for g, grp in enumerate(self.groups):
             newton.append(self.points(*self._selected(grp, self.weights, bucket,
-                                                      least[0][g])))
-            pts, mask = self._force_points(g)
+                                                      least[0][g]), basis))
+            pts, mask = self._force_points(g, basis)
             force.append(pts)
             masks.append(mask)
         re, rq = self.roi_points()
         belly = self.groups[self.belly].elements
-        roi = self.points(belly[re], rq, self.wdet[belly[re], rq])
+        roi = self.points(belly[re], rq, self.wdet[belly[re], rq], basis)
         materials = tuple(with_rate_lag(g.material, rate_lag) for g in self.groups)
+        idle = None if modes is None else jnp.asarray(np.arange(r + pad) >= r, dtype=float)
         return CubatureOperator(materials, tuple(newton), tuple(force), tuple(masks), roi,
                                 float(self.problem.thickness), self.belly,
-                                self._indicator_points(bucket, least[1]))
+                                self._indicator_points(bucket, least[1], basis), idle)
 
-    def _indicator_points(self, bucket: int | None, at_least) -> tuple:
-        """Per group the indicator cubature's points, on the enriched basis (``()`` without
-        an indicator)."""
+    def _indicator_points(self, bucket: int | None, at_least, basis: np.ndarray) -> tuple:
+        """Per group the indicator cubature's points, on ``basis`` enriched by the
+        indicator's modes (``()`` without an indicator)."""
         if self.indicator is None:
             return ()
         extra, w = self.indicator
-        enriched = np.concatenate([self.basis, extra], axis=1)
+        enriched = np.concatenate([basis, extra], axis=1)
         return tuple(self.points(*self._selected(grp, w, bucket, n), enriched)
                      for grp, n in zip(self.groups, at_least, strict=True))
 
     def reduce(self, control: NewtonControl | None = None, rate_lag: float | None = None,
-               bucket: int | None = None, at_least: tuple | None = None) -> ReducedModel:
+               bucket: int | None = None, at_least: tuple | None = None,
+               modes: int | None = None) -> ReducedModel:
         """The reduced model. ``control`` and ``rate_lag`` (the lag of the fibre stretch
         rate, s) default to the configuration's ``[rom]`` settings (:class:`RomSettings`);
-        ``bucket``, ``at_least``: see :meth:`operator`."""
+        ``bucket``, ``at_least``, ``modes``: see :meth:`operator`."""
         settings = RomSettings.from_config(self.fom.cfg)
         control = control or NewtonControl(xtol=settings.xtol, predictor=settings.predictor,
                                            chord=settings.tangent in ("chord", "secant"),
@@ -189,7 +197,7 @@ class GalerkinReductor:
         lag = float(settings.rate_lag if rate_lag is None else rate_lag)
         if not (np.isfinite(lag) and lag >= 0):
             raise ValueError(f"rate_lag must be a finite number >= 0 (s), got {lag}")
-        return ReducedModel(self.operator(lag, bucket, at_least), self.fom.times(),
+        return ReducedModel(self.operator(lag, bucket, at_least, modes), self.fom.times(),
                             self.sampler, self.roi_points(),
                             self.fom.geometry.fibre_direction(), control, self)
 

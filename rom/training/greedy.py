@@ -73,12 +73,12 @@ faster ones beyond the training's reversals or rate)."""
 BUCKET = 32
 """The iterations' point sets are padded to a multiple of this: they share compilations."""
 HEADROOM = 1.25
-"""A screening that compiles anyway (the first, or a basis of another size: with six
-histories the POD keeps 39 modes, with eight the full 50) pads its point sets to this
-multiple of its own, so that the next iterations' (which the histories they add make larger)
-share its compilation (about 24 s). Measured on the default model, per group (belly,
-tendon), bucketed, from the second screening to the third: Newton's sets (224, 160) ->
-(224, 192), the indicator's (256, 192) -> (256, 192)."""
+"""A screening that compiles anyway (the first) pads its point sets to this multiple of its
+own (times the ratio of the modes it pads to to its own: with six histories the POD keeps
+39 modes, with eight the full 50), so that the next iterations' (which the histories they
+add make larger) share its compilation (about 20 s). Measured on the default model, per
+group (belly, tendon), bucketed, from the second screening to the third: Newton's sets
+(224, 160) -> (224, 192), the indicator's (256, 192) -> (256, 192)."""
 CANDIDATE_SEEDS = 1000  # random-family seeds of the candidates start here
 VALIDATION_SEEDS = 1  # ... and of the validation set here (1, 2, ...)
 
@@ -109,6 +109,7 @@ class GreedyState:
     log: list[dict] = field(default_factory=list)
     sizes: tuple | None = None  # the point-set sizes screened last (shared compilations)
     modes: int | None = None  # ... and the number of modes
+    cap: int | None = None  # the settings' modes: a screening pads its basis to as many
 
 
 def group_errors(approx, ref) -> np.ndarray:
@@ -200,7 +201,7 @@ def greedy(fom, out: Path, settings: RomSettings, seed: list[Snapshots],
     keeps it (its model and Table-4 figures as they were: there its pairs lie within 0.1
     decade of the last candidates', and the four FE runs going on added were within p 1.1 %),
     the model of length histories' does not (its first pairs lay far above its last model)."""
-    state, cache = GreedyState(list(seed)), {} if cache is None else cache
+    state, cache = GreedyState(list(seed), cap=settings.modes), {} if cache is None else cache
     pool = list(candidate_specs(settings.greedy_candidates) if pool is None else pool)
     spent = 0
     while True:
@@ -285,25 +286,38 @@ def calibration_runs(fom, out: Path, settings: RomSettings, reductor, state: Gre
     return added
 
 
+def screen_modes(reductor, state: GreedyState) -> int:
+    """The modes a screening by ``reductor`` pads its basis to: the settings' (the greedy's
+    later bases have as many: its first, of fewer histories, may have fewer), or its own
+    where it has more or the settings fix none."""
+    return max(reductor.basis.shape[1], state.cap or 0)
+
+
 def screen_sizes(reductor, state: GreedyState) -> tuple:
     """The point-set sizes a screening by ``reductor`` pads to (``at_least``): those screened
-    before when its basis has as many modes (they share a compilation while it fits), else
-    (a compilation anyway) :data:`HEADROOM` times its own."""
-    if state.sizes is not None and state.modes == reductor.basis.shape[1]:
+    before when it pads to as many modes (they share a compilation while it fits), else (a
+    compilation anyway) :data:`HEADROOM` times its own, and times the ratio of the modes it
+    pads to to its own (a cubature's points grow with the modes it integrates), so that the
+    next screenings fit."""
+    modes = screen_modes(reductor, state)
+    if state.sizes is not None and state.modes == modes:
         return state.sizes
     own = point_sizes(reductor.operator(0.0, bucket=BUCKET))
-    return tuple(tuple(int(np.ceil(HEADROOM * n)) for n in part) for part in own)
+    grow = HEADROOM * modes / reductor.basis.shape[1]
+    return tuple(tuple(int(np.ceil(grow * n)) for n in part) for part in own)
 
 
 def _screen(reductor, pool: list[str], label: str, state: GreedyState
             ) -> tuple[dict, dict]:
-    """Every candidate of ``pool`` solved by ``reductor``'s model, padded to at least the
-    point sets screened before with as many modes (one compilation while they fit), else to
-    :data:`HEADROOM` times its own: ``(solutions, scores)``."""
-    model = reductor.reduce(bucket=BUCKET, at_least=screen_sizes(reductor, state))
+    """Every candidate of ``pool`` solved by ``reductor``'s model, its basis padded to
+    :func:`screen_modes` and its point sets to :func:`screen_sizes` (one compilation while
+    they fit): ``(solutions, scores)``."""
+    model = reductor.reduce(bucket=BUCKET, at_least=screen_sizes(reductor, state),
+                            modes=screen_modes(reductor, state))
     state.sizes, state.modes = point_sizes(model.op), model.n_modes
-    log.info(f"{label}: {reductor.n_points} cubature points (per group padded to "
-             f"{state.sizes[0]}; the indicator's {state.sizes[1]})")
+    log.info(f"{label}: {reductor.basis.shape[1]} modes (padded to {state.modes}), "
+             f"{reductor.n_points} cubature points (per group padded to {state.sizes[0]}; "
+             f"the indicator's {state.sizes[1]})")
     with Progress(len(pool), label) as bar, phase(f"{label.split()[0]}: screenings"):
         solved = model.solve_many(pool, done=lambda i, sol: bar.advance())
     sols = dict(zip(pool, solved, strict=True))

@@ -86,7 +86,7 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) ->
     snaps = dict(zip(names, fe_results(fom, out, names), strict=True))
     path = rom_file(out)
     key = settings_key(fom, settings, settings.training)
-    screened = None  # the point-set sizes this process screened (a compiled solve) if any
+    screened = None  # the sizes and modes this process screened (a compiled solve), if any
     if path.is_file() and read_meta(path).get("settings_key") == key:
         log.info(f"reduced model {path} is up to date")
     else:
@@ -125,8 +125,8 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
     """The greedy training (:func:`rom.training.greedy.greedy`), then the error model calibrated on
     its pairs and on the final model's held-out Table-4 profiles; saved to ``path``.
     ``jobs``: processes for the greedy's FE runs (None: one per run, up to the CPUs).
-    Returns the point-set sizes of its last screening (``at_least`` for a model that should
-    share that compiled solve)."""
+    Returns the point-set sizes and the modes of its last screening (``at_least`` and
+    ``modes`` for a model that should share that compiled solve), None without one."""
     log.info(f"training the reduced model: greedy over the what-if families, from "
              f"{', '.join(settings.training)}")
     reductor, meta, state = greedy(fom, out, settings, [snaps[n] for n in settings.training],
@@ -142,7 +142,7 @@ def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path
     save_reductor(path, reductor, settings_key=key, **meta)
     log.info(f"error model calibrated on {len(state.names)} histories the model was not "
              f"trained on; saved {path}")
-    return state.sizes if state.modes == reductor.basis.shape[1] else None
+    return None if state.sizes is None else (state.sizes, state.modes)
 
 
 def _predict_all(out: Path, model, snaps: dict, training: list[str], path: Path):
@@ -221,16 +221,16 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
     model ``full`` (Newton's and the indicator's; ``full_id``: its file's id), its own
     weights fitted to its own training (every point where those cannot reach the
     tolerance): its Gram over those points alone is a small part of one over every point.
-    ``screened``: the point-set sizes of the training's last screening in this process; the
-    folds then pad to them, with an indicator of weight-0 points alone
+    ``screened``: the point-set sizes and the modes of the training's last screening in
+    this process; the folds then pad to them, with an indicator of weight-0 points alone
     (:func:`~rom.reduction.reductor.null_indicator`), and run that screening's compiled
-    solve instead of compiling their own (where a fold's points fit and its basis has as
-    many modes)."""
+    solve instead of compiling their own (where a fold's points and modes fit)."""
     names = list(snaps)
     greedy_dir = fe_folder(rom_folder(out, "greedy"))
     what_if = [n for n in training if n not in snaps]
     pool = {**snaps, **{n: load_snapshots(greedy_dir / n) for n in what_if}}
-    errors, cache, sizes = {}, {}, screened
+    errors, cache = {}, {}
+    sizes, modes = screened if screened is not None else (None, None)
     candidates = full.weights > 0
     if full.indicator is not None:
         candidates = candidates | (full.indicator[1] > 0)
@@ -244,7 +244,7 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
                                      cache=cache, indicator=False, candidates=candidates)
                 if screened is not None and full.indicator is not None:
                     reductor.indicator = null_indicator(full)  # the screenings' shapes
-                model = reductor.reduce(bucket=BUCKET, at_least=sizes)
+                model = reductor.reduce(bucket=BUCKET, at_least=sizes, modes=modes)
                 sizes = point_sizes(model.op)  # the next fold shares its compilation if it fits
                 sol = _solve(model, name)
                 write_prediction(folder, sol.history, {

@@ -25,7 +25,7 @@ from rom.reduction.cubature import (
 from rom.reduction.nnls import _ActiveQR, _factor, greedy_nnls
 from rom.reduction.reductor import GalerkinReductor, null_indicator, point_sizes
 from rom.reduction.snapshots import fe_snapshots
-from rom.training.greedy import BUCKET, HEADROOM, GreedyState, screen_sizes
+from rom.training.greedy import BUCKET, HEADROOM, GreedyState, screen_modes, screen_sizes
 
 residual_tangent = jax.jit(opr.residual_tangent)
 
@@ -117,11 +117,11 @@ def test_a_model_without_an_indicator_padded_to_a_screened_ones_sizes_has_its_sh
     free = ~fom.problem.constrained()
     spare = np.where((red.weights == 0) & (rng.random(red.weights.shape) < 0.05), red.wdet, 0.0)
     red.indicator = (rng.standard_normal((free.sum(), 2)), spare)
-    screened = red.operator(0.0, bucket=8)
+    screened = red.operator(0.0, bucket=8, modes=4)
     fold = GalerkinReductor(fom, red.basis, red.weights)  # no indicator
     assert fold.operator(0.0, bucket=8).indicator == ()
     fold.indicator = null_indicator(red)
-    op = fold.operator(0.0, bucket=8, at_least=point_sizes(screened))
+    op = fold.operator(0.0, bucket=8, at_least=point_sizes(screened), modes=4)
     assert jax.tree.structure(op) == jax.tree.structure(screened)
     assert [jax.typeof(x) for x in jax.tree.leaves(op)] == \
         [jax.typeof(x) for x in jax.tree.leaves(screened)]
@@ -130,18 +130,55 @@ def test_a_model_without_an_indicator_padded_to_a_screened_ones_sizes_has_its_sh
 
 
 def test_a_screening_pads_to_the_last_sizes_or_makes_room(stepped):
-    """The greedy's screenings share a compilation: with as many modes as the last one, a
-    screening pads to its sizes; with another basis size (a compilation anyway) it pads to
-    HEADROOM times its own, so that the next ones fit."""
+    """The greedy's screenings share a compilation: padded to as many modes as the last one,
+    a screening pads to its sizes; else (a compilation anyway) it pads to HEADROOM times its
+    own, times the ratio of the modes it pads to, so that the next ones fit."""
     red = _sparse_reductor(stepped[0], np.random.default_rng(5))
     own = point_sizes(red.operator(0.0, bucket=BUCKET))[0]
     state = GreedyState([])
     first = screen_sizes(red, state)
+    assert screen_modes(red, state) == 4
     assert all(n >= HEADROOM * k for n, k in zip(first[0], own, strict=True))
     state.sizes, state.modes = ((99, 98), (0, 0)), 4
     assert screen_sizes(red, state) == ((99, 98), (0, 0))  # as many modes: the last sizes
     state.modes = 5
     assert screen_sizes(red, state) == first  # another basis size: room again
+    capped = GreedyState([], cap=6)  # the settings' modes: a 4-mode basis pads to 6
+    assert screen_modes(red, capped) == 6
+    assert all(n >= HEADROOM * 1.5 * k
+               for n, k in zip(screen_sizes(red, capped)[0], own, strict=True))
+
+
+def test_zero_modes_padded_leave_the_residual_and_tangent_and_are_decoupled(stepped):
+    """A basis padded with zero modes (a screening's, to share the compiled solve of the
+    larger bases after it): the residual is the unpadded one with zeros after it, the
+    tangent the unpadded one with the identity on the padded block, so Newton leaves the
+    padded coordinates at zero."""
+    fom = stepped[0]
+    rng = np.random.default_rng(7)
+    red = _sparse_reductor(fom, rng)
+    plain, padded = red.operator(0.0), red.operator(0.0, modes=7)
+    assert plain.idle is None and padded.n_modes == 7
+    np.testing.assert_array_equal(padded.idle, [0, 0, 0, 0, 1, 1, 1])
+    wider = GalerkinReductor(fom, np.pad(red.basis, ((0, 0), (0, 3)), constant_values=0.1),
+                             red.weights).operator(0.0, modes=7)  # 7 modes of its own
+    assert jax.tree.structure(wider) == jax.tree.structure(padded)  # one compilation
+    assert [jax.typeof(x) for x in jax.tree.leaves(wider)] == \
+        [jax.typeof(x) for x in jax.tree.leaves(padded)]
+    assert not np.any(wider.idle)
+    q = jnp.asarray(rng.standard_normal(4) * 1e-3)
+    out = []
+    for op, x in ((plain, q), (padded, jnp.concatenate([q, jnp.zeros(3)]))):
+        st = [opr.init_states(m, p, x) for m, p in zip(op.materials, op.newton, strict=True)]
+        frozen = tuple(opr.freeze(m, s, 0.1) for m, s in zip(op.materials, st, strict=True))
+        out.append([np.asarray(v) for v in opr.residual_tangent(op, x, frozen, 0.5)[:2]])
+    (R, K), (Rp, Kp) = out
+    np.testing.assert_allclose(Rp[:4], R, rtol=1e-12, atol=1e-14 * np.abs(R).max())
+    np.testing.assert_allclose(Kp[:4, :4], K, rtol=1e-12, atol=1e-14 * np.abs(K).max())
+    np.testing.assert_array_equal(Rp[4:], 0.0)
+    np.testing.assert_array_equal(Kp[4:, 4:], np.eye(3))
+    np.testing.assert_array_equal(Kp[:4, 4:], 0.0)
+    np.testing.assert_array_equal(Kp[4:, :4], 0.0)
 
 
 def test_the_four_points_of_an_element_are_the_element(stepped):
