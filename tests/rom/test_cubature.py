@@ -171,7 +171,7 @@ def test_zero_modes_padded_leave_the_residual_and_tangent_and_are_decoupled(step
     for op, x in ((plain, q), (padded, jnp.concatenate([q, jnp.zeros(3)]))):
         st = [opr.init_states(m, p, x) for m, p in zip(op.materials, op.newton, strict=True)]
         frozen = tuple(opr.freeze(m, s, 0.1) for m, s in zip(op.materials, st, strict=True))
-        out.append([np.asarray(v) for v in opr.residual_tangent(op, x, frozen, 0.5)[:2]])
+        out.append([np.asarray(v) for v in residual_tangent(op, x, frozen, 0.5)[:2]])
     (R, K), (Rp, Kp) = out
     np.testing.assert_allclose(Rp[:4], R, rtol=1e-12, atol=1e-14 * np.abs(R).max())
     np.testing.assert_allclose(Kp[:4, :4], K, rtol=1e-12, atol=1e-14 * np.abs(K).max())
