@@ -229,12 +229,12 @@ def cubature_weights(reductor, forces: list[list[np.ndarray]], rtol: float,
     points it may use alone. Returns ``(weights, info)``; ``info``: ``points`` (the number
     selected), ``residual`` (relative training residual), ``rtol``."""
     fom = reductor.fom
-    pick = lambda mask: np.concatenate([mask[e, q] for _, _, e, q in all_points(fom)])  # noqa: E731
-    allowed = pick(np.ones(reductor.wdet.shape, bool))
+    order = [(e, q) for _, _, e, q in all_points(fom)]  # the Gram's point order
+    allowed = np.ones(sum(e.size for e, _ in order), bool)
     if candidates is not None:
-        allowed &= pick(candidates)
+        allowed &= np.concatenate([candidates[e, q] for e, q in order])
     if exclude is not None:
-        allowed &= ~pick(exclude)
+        allowed &= ~np.concatenate([exclude[e, q] for e, q in order])
     keep = None if allowed.all() else np.flatnonzero(allowed)  # the Gram over these alone
     x, residual = np.zeros(allowed.size), 1.0  # no point at all: nothing integrated
     if keep is None:

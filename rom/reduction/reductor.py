@@ -157,7 +157,7 @@ class GalerkinReductor:
         least = at_least or ((0,) * len(self.groups), (0,) * len(self.groups))
         r = self.basis.shape[1]
         pad = max(0, (modes or r) - r)
-        basis = np.pad(self.basis, ((0, 0), (0, pad)))
+        basis = np.pad(self.basis, ((0, 0), (0, pad))) if pad else self.basis
         newton, force, masks = [], [], []
         for g, grp in enumerate(self.groups):
             newton.append(self.points(*self._selected(grp, self.weights, bucket,
