@@ -174,7 +174,8 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]],
     """The normal equations of the fit: the Gram of the scaled point columns (its upper
     triangle: what :func:`rom.reduction.nnls.greedy_nnls` reads) and the right side (both over every
     point of every group, in :func:`all_points` order; ``columns``: over these points alone,
-    indices in that order, while the target is still every point's sum).
+    increasing indices in that order, while the target is still every point's sum; each
+    group's rows of them are gathered before the transposition).
 
     Per history the point rows (state, block, mode) are cast to float64 (the sums need it)
     and transposed into one buffer block by block, scaled in place by each (state, block)'s
@@ -183,8 +184,14 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]],
     dofs = element_dofs(fom.mesh)
     phis = [basis_full[dofs[e]].astype(np.float32) for _, _, e, _ in groups]  # (P, 8, r)
     n, r = sum(p.shape[0] for p in phis), phis[0].shape[2]
-    cols = None if columns is None else np.asarray(columns)
-    if cols is not None:
+    picks = None  # per group, its points among ``columns`` (in order: the Gram's)
+    if columns is not None:
+        cols = np.asarray(columns)
+        if not np.all(np.diff(cols) > 0):
+            raise ValueError("columns must be increasing point indices")
+        ends = np.cumsum([p.shape[0] for p in phis])
+        picks = [cols[(cols >= b - p.shape[0]) & (cols < b)] - (b - p.shape[0])
+                 for b, p in zip(ends, phis, strict=True)]
         n = cols.size
     gram, rhs, bb = np.zeros((n, n), order="F"), np.zeros(n), 0.0
     total = sum(f[0].shape[0] for f in forces)
@@ -202,8 +209,8 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]],
         if buf.size < used.size * n:  # one buffer for all histories: no new pages each
             buf = np.empty(used.size * n)
         G = buf[:used.size * n].reshape(used.size, n)
-        if cols is not None:
-            blocks = [np.concatenate(blocks)[cols]]
+        if picks is not None:  # the rows of the points the Gram is over alone
+            blocks = [x[i] for x, i in zip(blocks, picks, strict=True)]
         k = 0
         for x in blocks:
             x = x if used.size == x.shape[1] else x[:, used]

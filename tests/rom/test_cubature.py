@@ -313,6 +313,8 @@ def test_the_cubature_integrates_the_training_forces_at_any_activation(coarse_cf
                                atol=1e-6 * np.abs(ref).max())
     np.testing.assert_allclose(rsub, (G.T @ t)[cols], atol=1e-6 * np.abs(G.T @ t).max())
     assert bsub == pytest.approx(bb, rel=1e-12)
+    with pytest.raises(ValueError, match="increasing"):
+        fit_system(fom, phi, forces, cols[::-1])
     # a fit that starts from another's points: its picks among them, to the same tolerance
     wider = (w > 0) | (rng.random(w.shape) < 0.2)
     w2, info2 = cubature_weights(red, forces, rtol=1e-4, candidates=wider)
