@@ -7,6 +7,7 @@ figures and the report, all under one output folder.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.figures.background import BackgroundFigures
 from analysis.findings.accuracy import RomReport, compare, write_error_table, write_spearman_table
 from analysis.findings.claims import all_claims, write_claims
 from analysis.findings.correlations import correlation_table, write_correlations
@@ -77,17 +79,28 @@ def rom_report(out: Path, fe: Mapping[str, Result], fe_hash: str, dest: Path,
     return replace(rep, trust=trust_section(out, dest, figures))
 
 
-def report(out: Path, cfg: dict, figures: bool = True, jobs: int | None = None) -> Path:
+def _fe_metas(out: Path, names) -> list[dict]:
+    return [m for m in (read_json(profile_folder(out, n) / "meta.json") for n in names) if m]
+
+
+def _fe_config(metas: list[dict], cfg: dict) -> dict:
+    """The configuration the FE results (their ``metas``) were computed with, not today's
+    default ``cfg`` (that where they record none)."""
+    recorded = [m["config"] for m in metas if "config" in m]
+    return recorded[0] if recorded else cfg
+
+
+def report(out: Path, cfg: dict, figures: bool = True, jobs: int | None = None,
+           paper: BackgroundFigures | None = None) -> Path:
     """Analyse ``out/fe`` (and ``out/rom`` when there is one: :func:`rom_report`) and write
     ``out/report/``; returns the HTML path. ``jobs``: processes for the paper's figures (None:
-    the usable CPUs, at most :data:`FIGURE_JOBS`)."""
+    the usable CPUs, at most :data:`FIGURE_JOBS`); ``paper``: those figures already being
+    drawn (in the background), collected here instead."""
     out = Path(out)
     dest = report_folder(out)
     results = load_all(out, "fe")
-    metas = [m for m in (read_json(profile_folder(out, n) / "meta.json") for n in results) if m]
-    recorded = [m["config"] for m in metas if "config" in m]
-    if recorded:  # the configuration the results were computed with, not today's default
-        cfg = recorded[0]
+    metas = _fe_metas(out, results)
+    cfg = _fe_config(metas, cfg)
     log.info(f"analysing {len(results)} profile(s) -> {dest}")
     with phase("report: correlations and claims"):
         corr = correlation_table(results.values())
@@ -99,9 +112,10 @@ def report(out: Path, cfg: dict, figures: bool = True, jobs: int | None = None) 
         from analysis.figures.paper import all_figures
 
         with phase("report: the paper's figures"):
-            paths = [p for p in all_figures(results, build_model(cfg), dest, source=out,
-                                            jobs=min(FIGURE_JOBS, jobs or default_jobs()))
-                     if p.suffix == ".png"]
+            drawn = paper.result() if paper is not None else all_figures(
+                results, build_model(cfg), dest, source=out,
+                jobs=min(FIGURE_JOBS, jobs or default_jobs()))
+            paths = [p for p in drawn if p.suffix == ".png"]
     fe_hash = next((m["config_hash"] for m in metas if "config_hash" in m), config_hash(cfg))
     with phase("report: the reduced model's tables, figures and trust"):
         rom = rom_report(out, results, fe_hash, dest, figures=figures)
@@ -148,7 +162,7 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
     with phase("FE sweep"):
         failures = run_sweep(parse_profiles(profiles, float(cfg["time"]["duration"])), cfg,
                              out, jobs=jobs)
-    summary = None
+    summary, paper = None, None
     if rom and failures:
         log.warning(f"skipping the reduced model: {len(failures)} FE profile(s) failed")
     elif rom:
@@ -156,9 +170,18 @@ def reproduce(out: Path, cfg: dict, profiles: str = "all", jobs: int | None = No
             rom_stage,  # imported only when the reduced model is wanted
         )
 
-        summary = rom_stage(out, cfg, cv=cv, jobs=jobs)
-    shutdown_pool()  # the FE runs are done: the warm workers' models go
-    html = report(out, cfg, figures=figures, jobs=jobs)
+        if figures:  # drawn from the FE results while the reduced model trains
+            paper = BackgroundFigures(out, _fe_config(_fe_metas(out, load_all(out, "fe")), cfg),
+                                      report_folder(out))
+    try:
+        if rom and not failures:
+            summary = rom_stage(out, cfg, cv=cv, jobs=jobs,
+                                quiet=paper.paused if paper else contextlib.nullcontext)
+        shutdown_pool()  # the FE runs are done: the warm workers' models go
+        html = report(out, cfg, figures=figures, jobs=jobs, paper=paper)
+    finally:
+        if paper is not None:
+            paper.close()
     claims = json.loads((report_folder(out) / "claims.json").read_text())
     total = time.perf_counter() - t0
     phases = clock.table(total)

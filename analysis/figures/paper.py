@@ -224,16 +224,16 @@ def _draw(number: int, cfg: dict, outdir: str) -> list[Path]:
 
 
 def all_figures(results: Mapping[str, Result], model, outdir: Path, source: Path | None = None,
-                jobs: int = 1, numbers=NUMBERS) -> list[Path]:
+                jobs: int = 1, numbers=NUMBERS, bar: bool | None = None) -> list[Path]:
     """Make every figure (``numbers``: these) and save it as ``outdir/fig<N>.png`` and
-    ``.pdf`` (with progress). ``jobs`` > 1 and ``source`` (the output folder ``results`` were
-    loaded from): all but Fig. 1 (the model's) drawn in that many processes, each loading the
-    results itself."""
+    ``.pdf`` (with progress; ``bar``: as :class:`~fullfe.base.progress.Progress`'s). ``jobs``
+    > 1 and ``source`` (the output folder ``results`` were loaded from): all but Fig. 1 (the
+    model's) drawn in that many processes, each loading the results itself."""
     from fullfe.base.progress import Progress
 
     outdir = Path(outdir)
     paths: dict[int, list[Path]] = {}
-    with Progress(len(numbers), "figures") as bar:
+    with Progress(len(numbers), "figures", bar=bar) as bar:
         if jobs > 1 and source is not None:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed

@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from fullfe.base.io import atomic_path  # noqa: E402
+
 FAMILY_CMAP = {"linear": "Blues", "NL5": "Oranges", "NL10": "Greens"}
 FAMILY_COLOUR = {"linear": "tab:blue", "NL5": "tab:orange", "NL10": "tab:green"}
 FAMILY_LABEL = {
@@ -56,12 +58,12 @@ def new_figure(width: float, height: float) -> Figure:
 
 
 def save(fig: Figure, stem: str | Path, dpi: int = 150) -> list[Path]:
-    """Write ``<stem>.png`` and ``<stem>.pdf``; returns both paths."""
+    """Write ``<stem>.png`` and ``<stem>.pdf`` (each atomically); returns both paths."""
     stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.parent / f"{stem.name}.png", stem.parent / f"{stem.name}.pdf"]
     for p in paths:
-        fig.savefig(p, dpi=dpi)
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=dpi)
     return paths
 
 

@@ -14,6 +14,7 @@ Under ``OUT/rom``:
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -69,10 +70,12 @@ def _solve(model, name: str):
     return require_converged(model.solve(name), name)
 
 
-def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) -> dict:
+def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None,
+              quiet=contextlib.nullcontext) -> dict:
     """Train (unless up to date), predict every FE profile, time, cross-validate; returns
     headline numbers: ``held_out_worst`` and ``cv_worst`` (quantity -> worst error),
-    ``speedup``, ``rom`` (the model file)."""
+    ``speedup``, ``rom`` (the model file). ``quiet``: a context manager the FE and the
+    reduced model are timed in (one that pauses the job's other work)."""
     out = Path(out)
     fom = build_model(cfg)
     settings = RomSettings.from_config(cfg)
@@ -87,19 +90,21 @@ def rom_stage(out: Path, cfg: dict, cv: bool = True, jobs: int | None = None) ->
     path = rom_file(out)
     key = settings_key(fom, settings, settings.training)
     screened = None  # the sizes and modes this process screened (a compiled solve), if any
+    forces = {}  # the training point forces of the histories fitted on: the folds reuse them
     if path.is_file() and read_meta(path).get("settings_key") == key:
         log.info(f"reduced model {path} is up to date")
     else:
-        screened = train_and_calibrate(fom, out, settings, snaps, path, key, jobs=jobs)
+        screened = train_and_calibrate(fom, out, settings, snaps, path, key, jobs=jobs,
+                                       cache=forces)
     model = load_reductor(path, fom).reduce()
     training = read_meta(path).get("greedy", {}).get("training", list(settings.training))
     with phase("reduced model: the FE profiles predicted"):
         errors, first = _predict_all(out, model, snaps, training, path)
-    with phase("reduced model: timed against the FE"):
+    with phase("reduced model: timed against the FE"), quiet():
         speed = _speed(out, fom, model, names, file_id(path), first)
     with phase("cross-validation"):
         cv_errors = (_cross_validate(out, fom, snaps, settings, training, model.reductor,
-                                     file_id(path), screened) if cv else {})
+                                     file_id(path), screened, forces) if cv else {})
     held = [n for n in names if n not in training]
     return {"held_out_worst": _worst(errors, held), "cv_worst": _worst(cv_errors, names)
             if cv_errors else None, "speedup": speed.get("speedup"), "rom": str(path)}
@@ -121,16 +126,18 @@ def train(fom, out: Path, settings: RomSettings | None = None) -> Path:
 
 
 def train_and_calibrate(fom, out: Path, settings: RomSettings, snaps: dict, path: Path,
-                        key: str, jobs: int | None = None) -> tuple | None:
+                        key: str, jobs: int | None = None,
+                        cache: dict | None = None) -> tuple | None:
     """The greedy training (:func:`rom.training.greedy.greedy`), then the error model calibrated on
     its pairs and on the final model's held-out Table-4 profiles; saved to ``path``.
     ``jobs``: processes for the greedy's FE runs (None: one per run, up to the CPUs).
+    ``cache``: the greedy's training point forces (by history), filled for a later fit.
     Returns the point-set sizes and the modes of its last screening (``at_least`` and
     ``modes`` for a model that should share that compiled solve), None without one."""
     log.info(f"training the reduced model: greedy over the what-if families, from "
              f"{', '.join(settings.training)}")
     reductor, meta, state = greedy(fom, out, settings, [snaps[n] for n in settings.training],
-                                   jobs=jobs)
+                                   cache=cache, jobs=jobs)
     meta["calibration_runs"] = calibration_runs(fom, out, settings, reductor, state, jobs=jobs)
     shutdown_pool()  # its FE runs are done: the warm workers' models go
     model = reductor.reduce()
@@ -211,7 +218,8 @@ def compile_seconds(model, name: str, first_s: float) -> float:
 
 
 def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training: list[str],
-                    full, full_id: str, screened: tuple | None = None) -> dict:
+                    full, full_id: str, screened: tuple | None = None,
+                    cache: dict | None = None) -> dict:
     """Leave-one-out over the Table-4 profiles with FE results: each predicted by a reduced
     model fitted, with the default settings, on all the other profiles and on the greedy's
     what-if histories (those of the training set that are not Table-4 profiles); the error
@@ -224,12 +232,13 @@ def _cross_validate(out: Path, fom, snaps: dict, settings: RomSettings, training
     ``screened``: the point-set sizes and the modes of the training's last screening in
     this process; the folds then pad to them, with an indicator of weight-0 points alone
     (:func:`~rom.reduction.reductor.null_indicator`), and run that screening's compiled
-    solve instead of compiling their own (where a fold's points and modes fit)."""
+    solve instead of compiling their own (where a fold's points and modes fit). ``cache``:
+    training point forces already computed (the greedy's, by history), reused and added to."""
     names = list(snaps)
     greedy_dir = fe_folder(rom_folder(out, "greedy"))
     what_if = [n for n in training if n not in snaps]
     pool = {**snaps, **{n: load_snapshots(greedy_dir / n) for n in what_if}}
-    errors, cache = {}, {}
+    errors, cache = {}, {} if cache is None else cache
     sizes, modes = screened if screened is not None else (None, None)
     candidates = full.weights > 0
     if full.indicator is not None:

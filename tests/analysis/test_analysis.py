@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from analysis.figures.background import NICENESS, BackgroundFigures
 from analysis.figures.lines import line_figure
 from analysis.figures.pairs import pairs_figure, rs_matrix
 from analysis.figures.paper import all_figures, fig1_model, fig2_fibre, fig3_force
@@ -242,6 +246,49 @@ def test_figures_on_real_results(tiny_out, tmp_path):
         f"fig{n:02d}.{x}" for n in (1, 2, 9) for x in ("png", "pdf")]
     assert all(a.read_bytes() == b.read_bytes()
                for a, b in zip(serial, parallel, strict=True) if a.suffix == ".png")
+
+
+def _process_state(pid: int, want: str, wait_s: float = 5.0) -> str:
+    """The process's state letter (``/proc/<pid>/stat``), once it is ``want`` or after
+    ``wait_s``."""
+    t0 = time.monotonic()
+    while True:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        if state == want or time.monotonic() - t0 > wait_s:
+            return state
+        time.sleep(0.05)
+
+
+def test_figures_drawn_in_the_background(tiny_out, tmp_path):
+    """The paper's figures drawn by a background process are the ones drawn in this one;
+    it runs at the lowest priority, is stopped while a block runs ``paused()``, and its
+    failure is raised where the figures are collected; ``close`` kills one still drawing,
+    which leaves no part-written file."""
+    out, model = tiny_out
+    paper = BackgroundFigures(out, model.cfg, tmp_path / "bg", numbers=(2, 9))
+    try:
+        with paper.paused():
+            assert _process_state(paper.pid, "T") == "T"  # stopped
+        assert _process_state(paper.pid, "R", 0.5) != "T"
+        assert os.getpriority(os.PRIO_PROCESS, paper.pid) == NICENESS
+        drawn = paper.result()
+    finally:
+        paper.close()
+    serial = all_figures(load_all(out), model, tmp_path / "one", numbers=(2, 9))
+    assert [p.name for p in drawn] == [p.name for p in serial]
+    assert all(a.read_bytes() == b.read_bytes()
+               for a, b in zip(serial, drawn, strict=True) if a.suffix == ".png")
+    bad = BackgroundFigures(out, model.cfg, tmp_path / "bad", numbers=(99,))  # no such figure
+    try:
+        with pytest.raises(RuntimeError, match="drawing the paper's figures failed"):
+            bad.result()
+    finally:
+        bad.close()
+    killed = BackgroundFigures(out, model.cfg, tmp_path / "killed")
+    time.sleep(4.0)  # under way: started, loaded, drawing
+    killed.close()
+    assert not list((tmp_path / "killed").glob(".tmp-*"))  # unwound: no part-written file
+    assert killed.pid is not None and not Path(f"/proc/{killed.pid}").exists()
 
 
 def test_rs_matrix_marks_undefined():
