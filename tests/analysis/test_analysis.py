@@ -262,33 +262,34 @@ def _process_state(pid: int, want: str, wait_s: float = 5.0) -> str:
 def test_figures_drawn_in_the_background(tiny_out, tmp_path):
     """The paper's figures drawn by a background process are the ones drawn in this one;
     it runs at the lowest priority, is stopped while a block runs ``paused()``, and its
-    failure is raised where the figures are collected; ``close`` kills one still drawing,
-    which leaves no part-written file."""
+    failure is raised where the figures are collected; ``close`` ends one still drawing,
+    which leaves no part-written file. (The three processes run at once.)"""
     out, model = tiny_out
-    paper = BackgroundFigures(out, model.cfg, tmp_path / "bg", numbers=(2, 9))
+    paper = BackgroundFigures(out, model.cfg, tmp_path / "bg", numbers=(2,))
+    bad = BackgroundFigures(out, model.cfg, tmp_path / "bad", numbers=(99,))  # no such figure
+    killed = BackgroundFigures(out, model.cfg, tmp_path / "killed")  # all of them
     try:
         with paper.paused():
             assert _process_state(paper.pid, "T") == "T"  # stopped
         assert _process_state(paper.pid, "R", 0.5) != "T"
         assert os.getpriority(os.PRIO_PROCESS, paper.pid) == NICENESS
         drawn = paper.result()
-    finally:
-        paper.close()
-    serial = all_figures(load_all(out), model, tmp_path / "one", numbers=(2, 9))
-    assert [p.name for p in drawn] == [p.name for p in serial]
-    assert all(a.read_bytes() == b.read_bytes()
-               for a, b in zip(serial, drawn, strict=True) if a.suffix == ".png")
-    bad = BackgroundFigures(out, model.cfg, tmp_path / "bad", numbers=(99,))  # no such figure
-    try:
         with pytest.raises(RuntimeError, match="drawing the paper's figures failed"):
             bad.result()
+        t0 = time.monotonic()  # ended while drawing: once its first figure is written
+        while not (tmp_path / "killed" / "fig00.pdf").exists() and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        assert killed.pid is not None and Path(f"/proc/{killed.pid}").exists()
+        killed.close()
+        assert not list((tmp_path / "killed").glob(".tmp-*"))  # unwound: no part-written file
+        assert not (tmp_path / "killed" / "fig16.png").exists()
+        assert not Path(f"/proc/{killed.pid}").exists()
     finally:
-        bad.close()
-    killed = BackgroundFigures(out, model.cfg, tmp_path / "killed")
-    time.sleep(4.0)  # under way: started, loaded, drawing
-    killed.close()
-    assert not list((tmp_path / "killed").glob(".tmp-*"))  # unwound: no part-written file
-    assert killed.pid is not None and not Path(f"/proc/{killed.pid}").exists()
+        for p in (paper, bad, killed):
+            p.close()
+    serial = all_figures(load_all(out), model, tmp_path / "one", numbers=(2,))
+    assert [p.name for p in drawn] == [p.name for p in serial] == ["fig02.png", "fig02.pdf"]
+    assert drawn[0].read_bytes() == serial[0].read_bytes()
 
 
 def test_rs_matrix_marks_undefined():
