@@ -51,7 +51,7 @@ def _stop(*_) -> None:
 
 class BackgroundFigures:
     """``paper = BackgroundFigures(out, cfg, dest)``; later ``paper.result()`` (the paths,
-    waiting for them), and ``paper.close()`` in a ``finally`` (kills a process still
+    waiting for them), and ``paper.close()`` in a ``finally`` (ends a process still
     drawing: a job that failed or was interrupted does not wait for its figures)."""
 
     def __init__(self, source: Path, cfg: dict, outdir: Path, numbers=None):
