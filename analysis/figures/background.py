@@ -6,8 +6,9 @@ is done and collects them after the reduced model: the training's one- and two-t
 takes that core instead of a place in the queue at the end. The process runs at the lowest
 priority (``nice`` :data:`NICENESS`), so it takes idle time and not the training's; it is
 stopped (``SIGSTOP``) while the FE and the reduced model are timed against each other, so
-that the speed-up the report prints is measured on a quiet machine. Figures are written
-atomically: a process killed mid-figure leaves the older file or none.
+that the speed-up the report prints is measured on a quiet machine. It ends with the job:
+when the job closes it, fails, or is killed (it watches its parent). Figures are written
+atomically: a process ended mid-figure leaves the older file or none.
 """
 
 from __future__ import annotations
@@ -16,11 +17,16 @@ import contextlib
 import multiprocessing as mp
 import os
 import signal
+import threading
+import time
 import traceback
 from pathlib import Path
 
 NICENESS = 19
 """How far below the main job the figure process runs (19: the lowest priority)."""
+
+WATCH_S = 0.2
+"""How often the process looks whether the main job is still there."""
 
 GRACE_S = 10.0
 """How long :meth:`BackgroundFigures.close` waits for the process to unwind before it kills it."""
@@ -31,6 +37,7 @@ def _run(source: str, cfg: dict, outdir: str, numbers, conn) -> None:
     results under ``source``."""
     signal.signal(signal.SIGTERM, _stop)  # unwinds: a figure being written is removed
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main job's: it ends this one
+    threading.Thread(target=_watch, args=(os.getppid(),), daemon=True).start()
     try:
         from analysis.figures.paper import NUMBERS, all_figures
         from analysis.findings.results import load_all
@@ -47,6 +54,14 @@ def _run(source: str, cfg: dict, outdir: str, numbers, conn) -> None:
 
 def _stop(*_) -> None:
     raise SystemExit(1)
+
+
+def _watch(parent: int) -> None:
+    """End this process as ``SIGTERM`` does once the main job is gone (killed, it closed
+    nothing): a resumed job does not share its folder with an orphan still drawing."""
+    while os.getppid() == parent:
+        time.sleep(WATCH_S)
+    os.kill(os.getpid(), signal.SIGTERM)
 
 
 class BackgroundFigures:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -35,6 +37,7 @@ from analysis.findings.correlations import (
     write_correlations,
 )
 from analysis.findings.results import Lines, Result, load_all, load_result, read_lines
+from fullfe.base.io import write_json
 from fullfe.muscle.history import LINE_NAMES, QUANTITIES, ROI_NAMES, History, roi_column
 from fullfe.muscle.profiles import PROFILE_NAMES, get_profile
 from tests.helpers import coarse_config
@@ -259,12 +262,40 @@ def _process_state(pid: int, want: str, wait_s: float = 5.0) -> str:
         time.sleep(0.05)
 
 
+ORPHANED = """
+import json, sys, time
+from analysis.figures.background import BackgroundFigures
+paper = BackgroundFigures(sys.argv[1], json.load(open(sys.argv[2])), sys.argv[3])
+print(paper.pid, flush=True)
+time.sleep(600)
+"""
+"""A main job that starts the figures and waits (to be killed)."""
+
+
+def _gone(pid: int, wait_s: float) -> bool:
+    """Whether process ``pid`` has ended (a zombie counts: its parent is gone), within
+    ``wait_s``."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < wait_s:
+        try:
+            if _process_state(pid, "Z", 0.0) == "Z":
+                return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.05)
+    return False
+
+
 def test_figures_drawn_in_the_background(tiny_out, tmp_path):
     """The paper's figures drawn by a background process are the ones drawn in this one;
     it runs at the lowest priority, is stopped while a block runs ``paused()``, and its
     failure is raised where the figures are collected; ``close`` ends one still drawing,
-    which leaves no part-written file. (The three processes run at once.)"""
+    which leaves no part-written file, and one whose job was killed ends by itself. (The
+    processes run at once.)"""
     out, model = tiny_out
+    write_json(tmp_path / "cfg.json", model.cfg)
+    job = subprocess.Popen([sys.executable, "-c", ORPHANED, str(out), str(tmp_path / "cfg.json"),
+                            str(tmp_path / "orphan")], stdout=subprocess.PIPE, text=True)
     paper = BackgroundFigures(out, model.cfg, tmp_path / "bg", numbers=(2,))
     bad = BackgroundFigures(out, model.cfg, tmp_path / "bad", numbers=(99,))  # no such figure
     killed = BackgroundFigures(out, model.cfg, tmp_path / "killed")  # all of them
@@ -284,7 +315,17 @@ def test_figures_drawn_in_the_background(tiny_out, tmp_path):
         assert not list((tmp_path / "killed").glob(".tmp-*"))  # unwound: no part-written file
         assert not (tmp_path / "killed" / "fig16.png").exists()
         assert not Path(f"/proc/{killed.pid}").exists()
+        orphan = int(job.stdout.readline())  # its job killed once its first figure is written
+        t0 = time.monotonic()
+        while not (tmp_path / "orphan" / "fig00.pdf").exists() and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        job.kill()
+        job.wait()
+        assert _gone(orphan, 30.0)
+        assert not list((tmp_path / "orphan").glob(".tmp-*"))
+        assert not (tmp_path / "orphan" / "fig16.png").exists()
     finally:
+        job.kill()
         for p in (paper, bad, killed):
             p.close()
     serial = all_figures(load_all(out), model, tmp_path / "one", numbers=(2,))
