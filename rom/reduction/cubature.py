@@ -83,14 +83,19 @@ def _point_c(pts: ElementPoints, u_e):
     return jax.vmap(plane_strain_c)(c3)
 
 
+def point_order(fom) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per group the (element, local point) of its Gauss points: the order of the fit's
+    point columns."""
+    return [(np.repeat(g.elements, 4), np.tile(np.arange(4), g.elements.size))
+            for g in fom.problem.groups()]
+
+
 def all_points(fom):
     """Every Gauss point of every group, as ``(group, ElementPoints)`` with the exact
-    weights; and, per group, the points' (element, local point)."""
+    weights; and, per group, the points' (element, local point) (:func:`point_order`)."""
     dNdX, wdet = quad_geometry(fom.mesh)
     out = []
-    for g in fom.problem.groups():
-        e = np.repeat(g.elements, 4)
-        q = np.tile(np.arange(4), g.elements.size)
+    for g, (e, q) in zip(fom.problem.groups(), point_order(fom), strict=True):
         pts = ElementPoints(jnp.asarray(dNdX[e]), jnp.asarray(wdet[e]),
                             jnp.asarray(np.eye(4)[q]), jnp.asarray(wdet[e, q]))
         out.append((g, pts, e, q))
@@ -180,18 +185,17 @@ def fit_system(fom, basis_full: np.ndarray, forces: list[list[np.ndarray]],
     Per history the point rows (state, block, mode) are cast to float64 (the sums need it)
     and transposed into one buffer block by block, scaled in place by each (state, block)'s
     norm, and added to the Gram by BLAS ``syrk``."""
-    groups = all_points(fom)
     dofs = element_dofs(fom.mesh)
-    phis = [basis_full[dofs[e]].astype(np.float32) for _, _, e, _ in groups]  # (P, 8, r)
+    phis = [basis_full[dofs[e]].astype(np.float32) for e, _ in point_order(fom)]  # (P, 8, r)
     n, r = sum(p.shape[0] for p in phis), phis[0].shape[2]
     picks = None  # per group, its points among ``columns`` (in order: the Gram's)
     if columns is not None:
         cols = np.asarray(columns)
         if not np.all(np.diff(cols) > 0):
             raise ValueError("columns must be increasing point indices")
-        ends = np.cumsum([p.shape[0] for p in phis])
-        picks = [cols[(cols >= b - p.shape[0]) & (cols < b)] - (b - p.shape[0])
-                 for b, p in zip(ends, phis, strict=True)]
+        starts = np.cumsum([0] + [p.shape[0] for p in phis[:-1]])
+        picks = [c - s for c, s in zip(np.split(cols, np.searchsorted(cols, starts[1:])),
+                                       starts, strict=True)]
         n = cols.size
     gram, rhs, bb = np.zeros((n, n), order="F"), np.zeros(n), 0.0
     total = sum(f[0].shape[0] for f in forces)
@@ -236,7 +240,7 @@ def cubature_weights(reductor, forces: list[list[np.ndarray]], rtol: float,
     points it may use alone. Returns ``(weights, info)``; ``info``: ``points`` (the number
     selected), ``residual`` (relative training residual), ``rtol``."""
     fom = reductor.fom
-    order = [(e, q) for _, _, e, q in all_points(fom)]  # the Gram's point order
+    order = point_order(fom)  # the Gram's
     allowed = np.ones(sum(e.size for e, _ in order), bool)
     if candidates is not None:
         allowed &= np.concatenate([candidates[e, q] for e, q in order])
@@ -258,7 +262,7 @@ def _weights(reductor, x: np.ndarray, residual: float, rtol: float) -> tuple[np.
     :func:`all_points` order) and their ``info``."""
     weights = np.zeros_like(reductor.wdet)
     k = 0
-    for _, _, e, q in all_points(reductor.fom):
+    for e, q in point_order(reductor.fom):
         weights[e, q] = x[k:k + e.size] * reductor.wdet[e, q]
         k += e.size
     info = {"points": int(np.count_nonzero(weights)), "residual": residual, "rtol": rtol,
